@@ -1,0 +1,28 @@
+"""The model core of mos_monitor: pure numpy, no ROS.
+
+Inkol & Vallis (2019) adjusted dynamic margin of stability. Start with
+:class:`~mos_monitor.model.subject.Subject`, a
+:class:`~mos_monitor.model.perturbation.PerturbationProfile` (or :func:`load_profiles`), static
+:class:`~mos_monitor.model.margins.Bounds`, then either :func:`axis_margins` over arrays or
+:class:`MarginEvaluator` one sample at a time.
+"""
+
+from .errors import ConfigurationError
+from .margins import (
+    AxisMargin, AxisMarginArrays, Bounds, MarginEvaluator, ModelMargins, axis_margins, bos, xcom,
+)
+from .perturbation import (
+    AXES, STATIONARY, AxisSchedule, CompiledSchedule, PerturbationProfile, Pulse,
+    SampledWaveform, pulses_from_pairs,
+)
+from .profiles import load_profiles, parse_profiles
+from .subject import G, MODELS, PendulumConstants, Subject, all_constants
+from .trajectory import com_trajectory
+
+__all__ = [
+    "AXES", "AxisMargin", "AxisMarginArrays", "AxisSchedule", "Bounds", "CompiledSchedule",
+    "ConfigurationError", "G", "MODELS", "MarginEvaluator", "ModelMargins", "PendulumConstants",
+    "PerturbationProfile", "Pulse", "STATIONARY", "SampledWaveform", "Subject", "all_constants",
+    "axis_margins", "bos", "com_trajectory", "load_profiles", "parse_profiles",
+    "pulses_from_pairs", "xcom",
+]

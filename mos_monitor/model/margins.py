@@ -1,0 +1,231 @@
+"""The extrapolated CoM γ, the adjusted boundaries μ'±, and the margins ξ± (Eqs. 11–13, 18, 21).
+
+For one axis, with the CoM position ``x`` (m) and velocity ``v`` (m/s) *relative to the
+platform*, a model's Ω and K, the static bounds μmax/μmin and the planned schedule:
+
+    γ    = x + v/Ω                                (Eq. 12; with ω1 for Sh, Eq. 18)
+    μ'±  = μmax/min + Δ(t)                        (Eq. 13/18; Δ from :mod:`.perturbation`)
+    ξ+   = μ'+ − γ,  ξ− = γ − μ'−,  ξmin = min(ξ+, ξ−)   (Eq. 11, 21)
+
+so that ξ+ + ξ− = μmax − μmin for every model. A step is predicted when ξmin < 0.
+
+Two paths, same numbers (tested to 1e-12 m):
+
+* :func:`axis_margins` — numpy arrays of samples (analysis, tests, plots);
+* :class:`MarginEvaluator` — one sample at a time in plain floats, all models and axes at once;
+  the live node and the bag replay both call it for every CoM sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, NamedTuple, Optional, Sequence
+
+import numpy as np
+
+from .errors import ConfigurationError, require_finite
+from .perturbation import AXES, CompiledSchedule, PerturbationProfile, STATIONARY, AxisSchedule
+from .subject import MODELS, PendulumConstants, Subject, all_constants
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Static base-of-support bounds on one axis in the platform frame, m.
+
+    ``upper`` is μmax (toe for sagittal, left edge for frontal), ``lower`` is μmin (heel, right
+    edge). Positions are in the same platform frame as the CoM.
+    """
+
+    upper: float
+    lower: float
+
+    @classmethod
+    def checked(cls, upper: object, lower: object, field: str = "bos") -> "Bounds":
+        """Build bounds, raising :class:`ConfigurationError` naming ``field`` if invalid."""
+        hi = require_finite(f"{field}.max", upper)
+        lo = require_finite(f"{field}.min", lower)
+        if not hi > lo:
+            raise ConfigurationError(
+                f"{field}.max", f"μmax = {hi} m must be greater than μmin = {lo} m"
+            )
+        return cls(hi, lo)
+
+    @property
+    def length(self) -> float:
+        """μmax − μmin, m."""
+        return self.upper - self.lower
+
+
+class AxisMarginArrays(NamedTuple):
+    """Margins of one model on one axis over an array of samples (all in m)."""
+
+    xcom: np.ndarray
+    bos_upper: np.ndarray
+    bos_lower: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+
+    @property
+    def min(self) -> np.ndarray:
+        """ξmin = min(ξ+, ξ−), m."""
+        return np.minimum(self.plus, self.minus)
+
+
+def xcom(position: np.ndarray | float, velocity: np.ndarray | float, omega: float) -> np.ndarray:
+    """Extrapolated CoM γ = x + v/Ω (Eq. 12), m.
+
+    Args:
+        position: CoM position relative to the platform, m.
+        velocity: CoM velocity relative to the platform, m/s.
+        omega: Ω of the model, 1/s.
+    """
+    return np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) / omega
+
+
+def axis_margins(
+    t: np.ndarray | float,
+    position: np.ndarray | float,
+    velocity: np.ndarray | float,
+    bounds: Bounds,
+    schedule: AxisSchedule,
+    constants: PendulumConstants,
+) -> AxisMarginArrays:
+    """ξ+, ξ− and the pieces they are made of, for arrays of samples on one axis.
+
+    Args:
+        t: trial time of each sample, s (time zero = trigger).
+        position: CoM position relative to the platform, m.
+        velocity: CoM velocity relative to the platform, m/s.
+        bounds: static BoS bounds μmax/μmin, m.
+        schedule: planned platform acceleration on this axis.
+        constants: Ω and K of the model.
+    """
+    gamma = xcom(position, velocity, constants.omega)
+    delta = schedule.compile(constants.omega, constants.gain).delta(t)
+    upper = bounds.upper + delta
+    lower = bounds.lower + delta
+    return AxisMarginArrays(gamma, upper, lower, upper - gamma, gamma - lower)
+
+
+def bos(
+    t: np.ndarray | float, bounds: Bounds, schedule: AxisSchedule, constants: PendulumConstants
+) -> tuple[np.ndarray, np.ndarray]:
+    """The adjusted boundaries (μ'+, μ'−) at trial times ``t``, m."""
+    delta = schedule.compile(constants.omega, constants.gain).delta(t)
+    return bounds.upper + delta, bounds.lower + delta
+
+
+# --------------------------------------------------------------------------------------------
+# The per-sample path.
+
+
+class AxisMargin(NamedTuple):
+    """One model, one axis, one sample (all in m, platform frame)."""
+
+    xcom: float
+    bos_upper: float
+    bos_lower: float
+    plus: float
+    minus: float
+
+
+class ModelMargins(NamedTuple):
+    """One model, one sample: the margins on each enabled axis and ξmin over them."""
+
+    model: str
+    axes: tuple[AxisMargin, ...]
+    min: float
+
+
+class MarginEvaluator:
+    """Every model's margins for one CoM sample, in plain floats.
+
+    Build one per (subject, bounds, profile); :meth:`with_profile` makes the one for the next
+    trial. Both the live node and the replay call :meth:`evaluate` for every CoM sample.
+
+    Args:
+        subject: the person.
+        bounds: static bounds per enabled axis, e.g. ``{"sagittal": Bounds(0.2, -0.06)}``; the
+            order of ``axes`` (below) is the order of the results.
+        profile: the armed perturbation (default: nothing moves).
+        axes: enabled axes in output order; default: the keys of ``bounds`` in :data:`AXES`
+            order.
+    """
+
+    def __init__(
+        self,
+        subject: Subject,
+        bounds: Mapping[str, Bounds],
+        profile: PerturbationProfile = STATIONARY,
+        axes: Optional[Sequence[str]] = None,
+    ) -> None:
+        if axes is None:
+            axes = [a for a in AXES if a in bounds]
+        axes = tuple(axes)
+        if not axes:
+            raise ConfigurationError("axes", "enable at least one axis (sagittal or frontal)")
+        for axis in axes:
+            if axis not in AXES:
+                raise ConfigurationError("axes", f"unknown axis {axis!r}; expected one of {AXES}")
+            if axis not in bounds:
+                raise ConfigurationError(f"bos.{axis}", "no bounds given for an enabled axis")
+        self.subject = subject
+        self.axes = axes
+        self.bounds = {a: bounds[a] for a in axes}
+        self.profile = profile
+        self.constants = all_constants(subject)
+        # For each model: (name, Ω, ((compiled, upper, lower) per axis)).
+        self._plan = tuple(
+            (
+                name,
+                self.constants[name].omega,
+                tuple(
+                    (
+                        profile.axis(a).compile(self.constants[name].omega, self.constants[name].gain),
+                        self.bounds[a].upper,
+                        self.bounds[a].lower,
+                    )
+                    for a in axes
+                ),
+            )
+            for name in MODELS
+        )
+
+    def with_profile(self, profile: PerturbationProfile) -> "MarginEvaluator":
+        """The same subject and bounds, another perturbation."""
+        return MarginEvaluator(self.subject, self.bounds, profile, self.axes)
+
+    def with_bounds(self, bounds: Mapping[str, Bounds]) -> "MarginEvaluator":
+        """The same subject and perturbation, other static bounds (e.g. from foot markers)."""
+        return MarginEvaluator(self.subject, bounds, self.profile, self.axes)
+
+    def evaluate(
+        self,
+        t_trial: Optional[float],
+        positions: Sequence[float],
+        velocities: Sequence[float],
+    ) -> tuple[ModelMargins, ...]:
+        """Margins of every model in :data:`MODELS` order for one sample.
+
+        Args:
+            t_trial: time since the trial start, s; ``None`` when no trial is running (then
+                Δ = 0 and the BoS is static for every model).
+            positions: CoM position relative to the platform on each enabled axis, m.
+            velocities: CoM velocity relative to the platform on each enabled axis, m/s.
+        """
+        out = []
+        for name, omega, plan in self._plan:
+            axes_out = []
+            lowest = math.inf
+            for (compiled, upper, lower), x, v in zip(plan, positions, velocities):
+                delta = 0.0 if t_trial is None else compiled.delta_at(t_trial)
+                gamma = x + v / omega
+                hi = upper + delta
+                lo = lower + delta
+                plus = hi - gamma
+                minus = gamma - lo
+                axes_out.append(AxisMargin(gamma, hi, lo, plus, minus))
+                lowest = min(lowest, plus, minus)
+            out.append(ModelMargins(name, tuple(axes_out), lowest))
+        return tuple(out)

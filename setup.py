@@ -1,0 +1,41 @@
+"""ament_python build of mos_monitor.
+
+`colcon build` (with a sourced ROS 2 Jazzy) installs the console scripts into
+``lib/mos_monitor/`` (see setup.cfg), which is where ``ros2 run mos_monitor <exe>`` looks, and
+the ament index marker, package.xml and config files into ``share/``. rclpy and the message
+packages are deliberately not install_requires: on a lab PC they come from the ROS distro; on a
+machine without ROS, requirements-pypi.txt installs them from PyPI.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "mos_monitor"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
+        (f"share/{package_name}", ["package.xml"]),
+        (f"share/{package_name}/config", glob("config/*.yaml") + glob("config/*.json")
+         + glob("config/*.xml")),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML"],
+    zip_safe=True,
+    maintainer="mos_monitor maintainers",
+    maintainer_email="maintainers@users.noreply.mosmonitor.example",
+    description="Adjusted dynamic margin of stability (Inkol & Vallis 2019), live and from bags",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "mos_monitor = mos_monitor.node:main",
+            "replay = mos_monitor.replay:main",
+            "play = mos_monitor.play:main",
+            "simulate = mos_monitor.simulate:main",
+        ],
+    },
+)
