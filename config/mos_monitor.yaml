@@ -1,0 +1,41 @@
+# Parameters of the mos_monitor node (and of `replay`, which reads the same file).
+# Start with:  ros2 run mos_monitor mos_monitor --ros-args --params-file <this file>
+# Every parameter, its unit and range: README "Parameters", or `ros2 param describe`.
+mos_monitor:
+  ros__parameters:
+    model: nsh                 # primary model: nsh | sh | hof
+    compare_models: true       # also publish ~/hof, ~/nsh, ~/sh
+    subject:
+      height: 1.75             # m
+      mass: 70.0               # kg, total including the feet
+      leg_length: -1.0         # m, -1 = 0.530 x height (Winter)
+      pendulum_length: -1.0    # m, -1 = 1.24 x leg length (Hof 2005)
+      ankle_height: -1.0       # m, -1 = 0.039 x height (Winter)
+      feet_mass: -1.0          # kg, -1 = 2 x 0.0145 x mass (Winter)
+    bos:                       # static bounds in the platform frame, m
+      forward: 0.20            # toe
+      backward: -0.06          # heel
+      left: 0.15
+      right: -0.15
+      use_markers: false
+    axes:
+      forward: x
+      left: y
+      enabled: [sagittal]      # add frontal for left/right margins
+    lab_frame: world
+    profiles_file: ""          # "" = the package's config/perturbations.yaml
+    profile: ""                # armed profile; the trigger's frame_id overrides it
+    onset:
+      source: trigger          # trigger | platform
+      velocity_threshold: 0.02 # m/s
+    com:
+      msg_type: odometry       # odometry | point
+      velocity_cutoff: 6.0     # Hz, point input only
+    platform:
+      timeout: 0.05            # s
+    step:
+      debounce_samples: 1
+    qos:
+      reliable: false
+    diagnostics:
+      period: 1.0              # s

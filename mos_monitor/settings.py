@@ -1,0 +1,351 @@
+"""The parameters of mos_monitor: one table for the live node and the replay tool.
+
+:data:`PARAMETERS` lists every parameter with its type, default, unit and range. The live node
+declares each one with a ``ParameterDescriptor`` built from this table; the replay tool reads
+the same ``--params-file`` YAML through :func:`load_params_file` and validates it with the same
+code. :func:`build_settings` turns a complete set of values into a :class:`MonitorSettings`,
+raising :class:`~mos_monitor.model.ConfigurationError` naming the parameter that is wrong.
+
+No ROS import here: the table is plain data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Optional, Sequence, Union
+
+import yaml
+
+from .model import (
+    AXES, MODELS, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles,
+)
+
+NODE_NAME = "mos_monitor"
+ParamValue = Union[bool, int, float, str, list]
+
+#: Lab-axis choices for ``axes.forward`` and ``axes.left``.
+LAB_AXES = ("x", "-x", "y", "-y")
+#: Onset sources.
+ONSET_SOURCES = ("trigger", "platform")
+#: CoM message types.
+COM_TYPES = ("odometry", "point")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default (whose Python type is the parameter's type), description.
+
+    ``minimum``/``maximum`` bound numbers (inclusive), ``choices`` bound strings (and string
+    arrays), ``read_only`` parameters cannot change after start-up.
+    """
+
+    name: str
+    default: ParamValue
+    description: str
+    read_only: bool = True
+    minimum: Optional[float] = None
+    maximum: Optional[float] = None
+    choices: Optional[tuple[str, ...]] = None
+
+    @property
+    def kind(self) -> type:
+        """bool, int, float, str or list (a list of strings)."""
+        return type(self.default)
+
+
+_DERIVE = "; -1 = not measured, derived from height and mass with Winter's anthropometric tables"
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("model", "nsh",
+              "primary model for ~/margin/* and ~/step_predicted: 'nsh' (moving BoS, Eq. 5/13), "
+              "'sh' (with foot-ground shear, Eq. 16/18) or 'hof' (static BoS, Hof et al. 2005)",
+              read_only=False, choices=MODELS),
+    ParamSpec("compare_models", True,
+              "also publish the other two models under ~/hof, ~/nsh, ~/sh"),
+    ParamSpec("subject.height", 1.75, "body height, m", minimum=0.5, maximum=2.5),
+    ParamSpec("subject.mass", 70.0, "total body mass including the feet, kg",
+              minimum=10.0, maximum=300.0),
+    ParamSpec("subject.leg_length", -1.0,
+              "leg length, floor to greater trochanter, m" + _DERIVE + " (0.530 x height)",
+              minimum=-1.0, maximum=1.5),
+    ParamSpec("subject.pendulum_length", -1.0,
+              "pendulum length l, ankle to CoM, m; -1 = 1.24 x leg length (Hof et al. 2005)",
+              minimum=-1.0, maximum=2.0),
+    ParamSpec("subject.ankle_height", -1.0,
+              "ankle height h above the platform, m" + _DERIVE + " (0.039 x height)",
+              minimum=-1.0, maximum=0.3),
+    ParamSpec("subject.feet_mass", -1.0,
+              "combined mass of both feet m_f, kg" + _DERIVE + " (2 x 0.0145 x mass)",
+              minimum=-1.0, maximum=20.0),
+    ParamSpec("bos.forward", 0.20,
+              "static forward BoS bound mu_max (toe) in the platform frame, m along axes.forward",
+              read_only=False, minimum=-2.0, maximum=2.0),
+    ParamSpec("bos.backward", -0.06,
+              "static backward BoS bound mu_min (heel) in the platform frame, m along axes.forward",
+              read_only=False, minimum=-2.0, maximum=2.0),
+    ParamSpec("bos.left", 0.15,
+              "static left BoS bound (lateral edge of the left foot) in the platform frame, m "
+              "along axes.left", read_only=False, minimum=-2.0, maximum=2.0),
+    ParamSpec("bos.right", -0.15,
+              "static right BoS bound (lateral edge of the right foot) in the platform frame, m "
+              "along axes.left", read_only=False, minimum=-2.0, maximum=2.0),
+    ParamSpec("bos.use_markers", False,
+              "take the BoS bounds from the bos_markers topic (their extremes along each axis) "
+              "instead of bos.*; until the first valid markers message the bos.* values are used"),
+    ParamSpec("axes.forward", "x", "which lab axis points forward (anterior)", choices=LAB_AXES),
+    ParamSpec("axes.left", "y", "which lab axis points to the subject's left", choices=LAB_AXES),
+    ParamSpec("axes.enabled", ["sagittal"],
+              "axes to compute: 'sagittal' (forward/backward margins) and/or 'frontal' "
+              "(left/right margins)", choices=AXES),
+    ParamSpec("lab_frame", "world",
+              "frame_id the com, platform and bos_markers messages must carry; samples in "
+              "another frame are rejected and counted; '' accepts any frame"),
+    ParamSpec("profiles_file", "",
+              "perturbation profiles YAML; '' = config/perturbations.yaml of the installed "
+              "package"),
+    ParamSpec("profile", "",
+              "armed perturbation profile for the next trial (a name in profiles_file; '' = none, "
+              "static BoS); a trial_start trigger with a non-empty frame_id overrides it. Change "
+              "it between trials with ros2 param set", read_only=False),
+    ParamSpec("onset.source", "trigger",
+              "'trigger': time zero of the schedule is the trial_start stamp; 'platform': time "
+              "zero is placed so that the detected platform movement matches the schedule's "
+              "first pulse (margins before the detection use the static BoS)",
+              choices=ONSET_SOURCES),
+    ParamSpec("onset.velocity_threshold", 0.02,
+              "platform speed that counts as movement for onset.source 'platform', m/s",
+              minimum=1e-4, maximum=1.0),
+    ParamSpec("com.msg_type", "odometry",
+              "'odometry': nav_msgs/Odometry with position and velocity; 'point': "
+              "geometry_msgs/PointStamped, velocity estimated causally (see com.velocity_cutoff)",
+              choices=COM_TYPES),
+    ParamSpec("com.velocity_cutoff", 6.0,
+              "cut-off of the causal first-order low-pass on the backward-difference CoM velocity "
+              "(com.msg_type 'point' only), Hz; it delays the velocity by about 1/(2*pi*fc) + "
+              "dt/2 (31.5 ms at 6 Hz and 100 Hz samples)", minimum=0.1, maximum=100.0),
+    ParamSpec("platform.timeout", 0.05,
+              "a CoM sample whose nearest platform sample is further away in time than this is "
+              "not computed (stale platform), s", minimum=0.001, maximum=5.0),
+    ParamSpec("step.debounce_samples", 1,
+              "consecutive samples with xi_min < 0 (or >= 0) before ~/step_predicted changes; 1 = "
+              "no debounce, the flag follows xi_min < 0 sample by sample",
+              read_only=False, minimum=1, maximum=1000),
+    ParamSpec("qos.reliable", False,
+              "subscribe with reliable QoS instead of sensor-data (best effort); a best-effort "
+              "publisher never reaches a reliable subscriber"),
+    ParamSpec("diagnostics.period", 1.0, "period of /diagnostics, s", minimum=0.1, maximum=60.0),
+)
+
+SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+def default_values() -> dict[str, ParamValue]:
+    """Every parameter at its default."""
+    return {spec.name: (list(spec.default) if isinstance(spec.default, list) else spec.default)
+            for spec in PARAMETERS}
+
+
+def check_value(name: str, value: Any) -> ParamValue:
+    """Validate one parameter value against its :class:`ParamSpec`, returning it coerced.
+
+    Raises:
+        ConfigurationError: unknown parameter, wrong type, out of range or not a choice.
+    """
+    spec = SPECS.get(name)
+    if spec is None:
+        raise ConfigurationError(name, f"unknown parameter; known: {', '.join(SPECS)}")
+    kind = spec.kind
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigurationError(name, f"expected true or false, got {value!r}")
+        return value
+    if kind in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigurationError(name, f"expected a number, got {value!r}")
+        if kind is int and not float(value).is_integer():
+            raise ConfigurationError(name, f"expected a whole number, got {value!r}")
+        number = kind(value)
+        if not math.isfinite(number):
+            raise ConfigurationError(name, f"must be finite, got {value!r}")
+        if spec.minimum is not None and number < spec.minimum:
+            raise ConfigurationError(name, f"{number} is below the minimum {spec.minimum}")
+        if spec.maximum is not None and number > spec.maximum:
+            raise ConfigurationError(name, f"{number} is above the maximum {spec.maximum}")
+        return number
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigurationError(name, f"expected a string, got {value!r}")
+        if spec.choices is not None and value not in spec.choices:
+            raise ConfigurationError(name, f"{value!r} is not one of {list(spec.choices)}")
+        return value
+    # list of strings
+    if isinstance(value, str) or not isinstance(value, Sequence):
+        raise ConfigurationError(name, f"expected a list of strings, got {value!r}")
+    items = list(value)
+    for item in items:
+        if not isinstance(item, str) or (spec.choices is not None and item not in spec.choices):
+            raise ConfigurationError(name, f"{item!r} is not one of {list(spec.choices or ())}")
+    if not items:
+        raise ConfigurationError(name, "must not be empty")
+    if len(set(items)) != len(items):
+        raise ConfigurationError(name, f"lists an axis twice: {items}")
+    return items
+
+
+def _flatten(prefix: str, data: Mapping[str, Any], out: dict[str, Any]) -> None:
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _flatten(f"{name}.", value, out)
+        else:
+            out[name] = value
+
+
+def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Read a ROS 2 ``--params-file`` YAML and return the flat parameters for ``node_name``.
+
+    Sections ``/**``, ``<node_name>`` and ``/<node_name>`` apply, later ones winning, as in
+    rcl. Nested mappings become dotted names (``subject: {height: 1.8}`` → ``subject.height``).
+    ``use_sim_time`` is returned too. Unknown names raise.
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigurationError(str(path), f"cannot read the parameters file: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigurationError(str(path), f"not valid YAML: {exc}") from None
+    if not isinstance(data, Mapping):
+        raise ConfigurationError(str(path), "expected '<node>: {ros__parameters: {...}}'")
+    values: dict[str, Any] = {}
+    for section in ("/**", node_name, f"/{node_name}"):
+        body = data.get(section)
+        if body is None:
+            continue
+        if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
+            raise ConfigurationError(f"{path.name}: {section}", "expected a 'ros__parameters' mapping")
+        _flatten("", body["ros__parameters"], values)
+    for name in values:
+        if name != "use_sim_time" and name not in SPECS:
+            raise ConfigurationError(f"{path.name}: {name}",
+                                     f"unknown parameter; known: {', '.join(SPECS)}")
+    return values
+
+
+def package_config_dir() -> Path:
+    """``config/`` of this package: the installed share directory, else the source tree's."""
+    source = Path(__file__).resolve().parents[1] / "config"
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory(NODE_NAME)) / "config"
+    except (ImportError, LookupError, OSError):
+        # not installed in an ament prefix (running from a source checkout or a pip install)
+        return source
+    return share if share.is_dir() else source
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Validated configuration of one monitor (live node or replay).
+
+    Attributes:
+        values: every parameter value, by name.
+        subject: the person.
+        axes: enabled axes in output order (``sagittal`` before ``frontal``).
+        bounds: static bounds per enabled axis, m.
+        lab_axes: for each axis of :data:`AXES`, (lab index 0/1/2, sign ±1).
+        profiles: every profile of the profiles file.
+        profile: the armed profile, or None.
+        primary: index of the primary model in :data:`MODELS`.
+    """
+
+    values: Mapping[str, ParamValue]
+    subject: Subject
+    axes: tuple[str, ...]
+    bounds: Mapping[str, Bounds]
+    lab_axes: Mapping[str, tuple[int, float]]
+    profiles: Mapping[str, PerturbationProfile]
+    profile: Optional[PerturbationProfile]
+    primary: int
+    profiles_path: Path = field(default=Path())
+
+    def __getitem__(self, name: str) -> ParamValue:
+        return self.values[name]
+
+
+def _optional(values: Mapping[str, Any], name: str) -> Optional[float]:
+    value = float(values[name])
+    return None if value < 0.0 else value
+
+
+def parse_lab_axis(name: str, value: str) -> tuple[int, float]:
+    """``'-y'`` → (1, -1.0)."""
+    sign = -1.0 if value.startswith("-") else 1.0
+    return "xyz".index(value.lstrip("-")), sign
+
+
+def build_settings(
+    overrides: Mapping[str, Any] | None = None,
+    profiles: Mapping[str, PerturbationProfile] | None = None,
+) -> MonitorSettings:
+    """Validate a full configuration: defaults, updated with ``overrides``.
+
+    Args:
+        overrides: parameter values by name (``use_sim_time`` is ignored here).
+        profiles: the perturbation profiles, if already loaded; else ``profiles_file`` is read.
+
+    Raises:
+        ConfigurationError: naming the parameter (or profiles-file field) that is wrong.
+    """
+    values = default_values()
+    for name, value in (overrides or {}).items():
+        if name == "use_sim_time":
+            continue
+        values[name] = check_value(name, value)
+    subject = Subject.from_measurements(
+        values["subject.height"], values["subject.mass"],
+        leg_length=_optional(values, "subject.leg_length"),
+        pendulum_length=_optional(values, "subject.pendulum_length"),
+        ankle_height=_optional(values, "subject.ankle_height"),
+        feet_mass=_optional(values, "subject.feet_mass"),
+    )
+    forward = parse_lab_axis("axes.forward", values["axes.forward"])
+    left = parse_lab_axis("axes.left", values["axes.left"])
+    if forward[0] == left[0]:
+        raise ConfigurationError(
+            "axes.left", f"{values['axes.left']!r} is the same lab axis as axes.forward "
+            f"{values['axes.forward']!r}; they must be perpendicular")
+    axes = tuple(a for a in AXES if a in values["axes.enabled"])
+    bounds_all = {}
+    for axis, (upper, lower) in {"sagittal": ("bos.forward", "bos.backward"),
+                                 "frontal": ("bos.left", "bos.right")}.items():
+        if values[upper] <= values[lower]:
+            raise ConfigurationError(
+                upper, f"{values[upper]} m must be greater than {lower} = {values[lower]} m")
+        bounds_all[axis] = Bounds(values[upper], values[lower])
+    path = Path(values["profiles_file"]) if values["profiles_file"] else (
+        package_config_dir() / "perturbations.yaml")
+    if profiles is None:
+        try:
+            profiles = load_profiles(path)
+        except ConfigurationError as exc:
+            raise ConfigurationError("profiles_file", str(exc)) from None
+    armed = None
+    if values["profile"]:
+        armed = profiles.get(values["profile"])
+        if armed is None:
+            raise ConfigurationError(
+                "profile", f"unknown profile {values['profile']!r}; known: {', '.join(profiles)}")
+    return MonitorSettings(
+        values=values,
+        subject=subject,
+        axes=axes,
+        bounds={a: bounds_all[a] for a in axes},
+        lab_axes={"sagittal": forward, "frontal": left},
+        profiles=dict(profiles),
+        profile=armed,
+        primary=MODELS.index(values["model"]),
+        profiles_path=path,
+    )
