@@ -64,7 +64,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               read_only=False, choices=MODELS),
     ParamSpec("compare_models", True,
               "also publish the other two models under ~/hof, ~/nsh, ~/sh"),
-    ParamSpec("subject.height", 1.75, "body height, m", minimum=0.5, maximum=2.5),
+    ParamSpec("subject.height", 1.75, "body height of the subject, m (Winter's defaults scale with it)", minimum=0.5, maximum=2.5),
     ParamSpec("subject.mass", 70.0, "total body mass including the feet, kg",
               minimum=10.0, maximum=300.0),
     ParamSpec("subject.leg_length", -1.0,

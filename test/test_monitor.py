@@ -1,0 +1,272 @@
+"""The shared per-sample pipeline: frames, interpolation, faults, trials, debounce, onset."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mos_monitor.model import Bounds, ConfigurationError, MarginEvaluator, MODELS
+from mos_monitor.monitor import FAULTS, Monitor, onset_crossing_time
+from mos_monitor.settings import build_settings
+
+BASE = 1_700_000_000_000_000_000
+MS = 1_000_000
+
+
+def make(**overrides) -> Monitor:
+    return Monitor(build_settings(overrides))
+
+
+def feed_platform(m: Monitor, t_ns: int, x: float = 0.0, v: float = 0.0) -> None:
+    assert m.on_platform(t_ns, "world", (x, 0.0, 0.0), (v, 0.0, 0.0))
+
+
+def test_margins_equal_the_evaluator_in_the_platform_frame():
+    m = make(profile="large_backward")
+    feed_platform(m, BASE, x=0.5, v=0.1)
+    assert m.on_trial_start(BASE - 2000 * MS)  # trial started 2 s ago: inside the first pulse
+    sample = m.on_com(BASE, "world", (0.53, 0.2, 1.0), (0.35, 0.0, 0.0))
+    assert sample is not None
+    assert sample.position == pytest.approx((0.03,), abs=1e-15)
+    assert sample.velocity == pytest.approx((0.25,), abs=1e-15)
+    assert sample.t_trial == pytest.approx(2.0, abs=1e-12)
+    ev = MarginEvaluator(m.settings.subject, {"sagittal": Bounds(0.20, -0.06)},
+                         m.settings.profiles["large_backward"])
+    expected = ev.evaluate(sample.t_trial, sample.position, sample.velocity)
+    assert sample.margins == expected
+    assert [mm.model for mm in sample.margins] == list(MODELS)
+    assert sample.primary_margins.model == "nsh"
+
+
+def test_platform_is_interpolated_between_bracketing_samples():
+    m = make()
+    feed_platform(m, BASE, x=0.0, v=0.0)
+    feed_platform(m, BASE + 10 * MS, x=0.010, v=1.0)
+    s = m.on_com(BASE + 4 * MS, "world", (0.1, 0, 1), (0.5, 0, 0))
+    # the CoM sample is older than the newest platform sample: interpolate at 40 %
+    assert s.position[0] == pytest.approx(0.1 - 0.004, abs=1e-12)
+    assert s.velocity[0] == pytest.approx(0.5 - 0.4, abs=1e-12)
+
+
+def test_platform_is_extrapolated_with_its_velocity_within_the_timeout():
+    m = make(**{"platform.timeout": 0.05})
+    feed_platform(m, BASE, x=0.1, v=0.5)
+    s = m.on_com(BASE + 20 * MS, "world", (0.3, 0, 1), (0.5, 0, 0))
+    assert s.position[0] == pytest.approx(0.3 - (0.1 + 0.5 * 0.02), abs=1e-12)
+    assert s.velocity[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_stale_and_missing_platform_publish_nothing_and_are_counted():
+    m = make(**{"platform.timeout": 0.05})
+    assert m.on_com(BASE, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["platform_missing"].count == 1
+    feed_platform(m, BASE)
+    assert m.on_com(BASE + 51 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["platform_stale"].count == 1
+    assert "0.051 s old" in m.faults["platform_stale"].last_detail
+    # a gap in the platform stream: nearest sample 60 ms away on both sides
+    feed_platform(m, BASE + 200 * MS)
+    assert m.on_com(BASE + 100 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["platform_stale"].count == 2
+    assert m.on_com(BASE + 190 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+
+
+@pytest.mark.parametrize("pos, vel", [
+    ((math.nan, 0, 0), (0, 0, 0)), ((0, math.inf, 0), (0, 0, 0)), ((0, 0, 0), (0, 0, -math.inf)),
+])
+def test_nonfinite_com_is_rejected(pos, vel):
+    m = make()
+    feed_platform(m, BASE)
+    assert m.on_com(BASE, "world", pos, vel) is None
+    assert m.faults["com_nonfinite"].count == 1
+    assert m.published == 0
+
+
+def test_nonfinite_platform_is_rejected_and_not_used():
+    m = make()
+    assert not m.on_platform(BASE, "world", (math.nan, 0, 0), (0, 0, 0))
+    assert m.faults["platform_nonfinite"].count == 1
+    assert m.on_com(BASE, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["platform_missing"].count == 1
+
+
+def test_stamps_backwards_or_duplicated_are_rejected():
+    m = make()
+    feed_platform(m, BASE)
+    assert m.on_com(BASE + 2 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert m.on_com(BASE + 2 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.on_com(BASE + 1 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["com_stamp_duplicate"].count == 1
+    assert m.faults["com_stamp_backwards"].count == 1
+    assert not m.on_platform(BASE, "world", (0, 0, 0), (0, 0, 0))
+    assert m.faults["platform_stamp_backwards"].count == 1
+    assert m.on_com(BASE + 3 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+
+
+def test_frame_mismatch_is_rejected_and_empty_lab_frame_accepts_any():
+    m = make()
+    feed_platform(m, BASE)
+    assert m.on_com(BASE, "mocap", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["com_frame"].count == 1
+    assert "'mocap'" in m.faults["com_frame"].last_detail
+    assert not m.on_platform(BASE + MS, "odom", (0, 0, 0), (0, 0, 0))
+    assert m.faults["platform_frame"].count == 1
+    any_frame = make(lab_frame="")
+    assert any_frame.on_platform(BASE, "odom", (0, 0, 0), (0, 0, 0))
+    assert any_frame.on_com(BASE, "mocap", (0, 0, 1), (0, 0, 0)) is not None
+
+
+def test_unknown_trigger_profile_suppresses_until_next_valid_trigger():
+    m = make()
+    feed_platform(m, BASE)
+    assert not m.on_trial_start(BASE, "large_sideways")
+    assert "large_sideways" in m.faults["trigger_unknown_profile"].last_detail
+    assert m.on_com(BASE + MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["trial_suppressed"].count == 1
+    assert m.trial_phase() == "suppressed"
+    assert m.on_trial_start(BASE + 2 * MS, "small_forward")
+    assert m.on_com(BASE + 3 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+
+
+def test_trigger_without_name_uses_the_armed_profile_and_arm_rejects_unknown():
+    m = make(profile="sim_i")
+    feed_platform(m, BASE)
+    m.on_trial_start(BASE)
+    assert m.trial.profile.name == "sim_i"
+    with pytest.raises(ConfigurationError) as err:
+        m.arm("nope")
+    assert err.value.field == "profile"
+    assert m.armed_profile.name == "sim_i"
+    m.arm("sim_ii")
+    m.on_trial_start(BASE + MS)
+    assert m.trial.profile.name == "sim_ii"
+
+
+def test_before_any_trigger_the_bos_is_static_for_every_model():
+    m = make(profile="large_backward")
+    feed_platform(m, BASE)
+    s = m.on_com(BASE, "world", (0.05, 0, 1), (0.1, 0, 0))
+    assert s.t_trial is None
+    for mm in s.margins:
+        assert mm.axes[0].bos_upper == 0.20 and mm.axes[0].bos_lower == -0.06
+
+
+def test_debounce_needs_n_consecutive_samples_each_way():
+    m = make(**{"step.debounce_samples": 3})
+    flags = []
+    for k, x in enumerate([0.3, 0.3, 0.1, 0.3, 0.3, 0.3, 0.1, 0.1, 0.3, 0.1, 0.1, 0.1]):
+        t = BASE + k * 10 * MS
+        feed_platform(m, t)
+        flags.append(m.on_com(t, "world", (x, 0, 1), (0, 0, 0)).step_predicted)
+    # x = 0.3 m is beyond the toe (0.20 m): xi_min < 0
+    assert flags == [False, False, False, False, False, True, True, True, True, True, True, False]
+
+
+def test_trial_minimum_and_first_step_are_tracked_per_trial():
+    m = make()
+    feed_platform(m, BASE)
+    m.on_trial_start(BASE, "small_forward")
+    xs = [0.0, 0.15, 0.25, 0.1]
+    for k, x in enumerate(xs):
+        t = BASE + (k + 1) * 10 * MS
+        feed_platform(m, t)
+        m.on_com(t, "world", (x, 0, 1), (0, 0, 0))
+    hof = m.trial.minimum[MODELS.index("hof")]
+    assert hof[0] == pytest.approx(0.20 - 0.25, abs=1e-12)
+    assert hof[1] == BASE + 30 * MS
+    assert m.trial.first_step_ns == BASE + 30 * MS
+    m.on_trial_start(BASE + 100 * MS, "small_forward")
+    assert m.trial.minimum[0][0] == math.inf and m.trial.first_step_ns is None
+
+
+def test_reset_forgets_buffers_and_trial_but_keeps_counts():
+    m = make()
+    feed_platform(m, BASE)
+    m.on_trial_start(BASE, "sim_i")
+    m.on_com(BASE + MS, "world", (0, 0, 1), (0, 0, 0))
+    m.on_com(BASE, "world", (0, 0, 1), (0, 0, 0))
+    m.reset("clock jumped back")
+    assert m.trial.start_ns is None and m.resets == 1
+    assert m.faults["com_stamp_backwards"].count == 1
+    # after the reset an older stamp is accepted again (looped bag)
+    feed_platform(m, BASE - 100 * MS)
+    assert m.on_com(BASE - 100 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+
+
+def test_point_input_estimates_velocity_causally():
+    m = make(**{"com.msg_type": "point", "com.velocity_cutoff": 6.0})
+    v_true = 0.4
+    out = []
+    for k in range(200):
+        t = BASE + k * 10 * MS
+        feed_platform(m, t)
+        out.append(m.on_com(t, "world", (v_true * k * 0.01, 0, 1)))
+    assert out[0] is None and m.faults["com_velocity_warmup"].count == 1
+    assert all(s is not None for s in out[1:])
+    assert out[-1].velocity[0] == pytest.approx(v_true, rel=1e-9)
+
+
+def test_point_velocity_delay_matches_the_stated_one():
+    """A ramp in velocity is followed with the lag 1/(2π fc) + dt/2 stated in the parameter."""
+    fc, dt, a = 6.0, 0.01, 0.5
+    m = make(**{"com.msg_type": "point", "com.velocity_cutoff": fc})
+    for k in range(400):
+        t = BASE + k * 10 * MS
+        feed_platform(m, t)
+        s = m.on_com(t, "world", (0.5 * a * (k * dt) ** 2, 0, 1))
+    lag = (a * (399 * dt) - s.velocity[0]) / a
+    # first-order discrete filter: tau_d = tau·(1 + dt/tau)−… ; the continuous statement holds to
+    # within one sample period
+    stated = 1 / (2 * math.pi * fc) + dt / 2
+    assert abs(lag - stated) < dt
+
+
+def test_markers_replace_the_static_bounds_in_the_platform_frame():
+    m = make(**{"bos.use_markers": True})
+    feed_platform(m, BASE, x=1.0)
+    pts = [(1.25, 0.1, 0.0), (0.92, -0.1, 0.0), (1.1, 0.0, 0.02)]
+    assert m.on_bos_markers(BASE, "world", pts)
+    s = m.on_com(BASE, "world", (1.0, 0, 1), (0, 0, 0))
+    ax = s.margins[0].axes[0]
+    assert ax.bos_upper == pytest.approx(0.25) and ax.bos_lower == pytest.approx(-0.08)
+    assert not m.on_bos_markers(BASE + MS, "world", [(1.0, 0, 0)])
+    assert not m.on_bos_markers(BASE + MS, "world", [(1.0, 0, 0), (math.nan, 0, 0)])
+    assert m.faults["bos_markers_invalid"].count == 2
+
+
+def test_frontal_axis_and_lab_axis_mapping():
+    m = make(**{"axes.enabled": ["sagittal", "frontal"], "axes.forward": "-y",
+                "axes.left": "x"})
+    m.on_platform(BASE, "world", (0, 0, 0), (0, 0, 0))
+    s = m.on_com(BASE, "world", (0.05, -0.02, 1), (0.0, 0.0, 0))
+    assert s.position == pytest.approx((0.02, 0.05))
+    assert len(s.margins[0].axes) == 2
+    assert s.margins[0].min == min(s.margins[0].axes[0].plus, s.margins[0].axes[0].minus,
+                                   s.margins[0].axes[1].plus, s.margins[0].axes[1].minus)
+
+
+def test_onset_detected_from_platform_motion_aligns_the_first_pulse():
+    m = make(**{"onset.source": "platform", "profile": "large_backward",
+                "onset.velocity_threshold": 0.02})
+    profile = m.settings.profiles["large_backward"]
+    t_cross = onset_crossing_time(profile, 0.02)
+    # the planned speed reaches 0.02 m/s after 0.02/3 s of the -3 m/s² pulse
+    assert t_cross == pytest.approx(2.0 + 0.02 / 3.0, abs=2e-4)
+    true_start = BASE + 500 * MS
+    assert m.trial_phase() == "awaiting onset"
+    for k in range(400):
+        t = BASE + k * MS * 10
+        tt = (t - true_start) * 1e-9
+        v = float(np.interp(tt, [0, 2.0, 2.3, 2.6, 10], [0, 0, -0.9, 0, 0]))
+        m.on_platform(t, "world", (0, 0, 0), (v, 0, 0))
+    assert m.trial.start_ns is not None
+    # detected on the first 10 ms sample at or above threshold: within one sample of the truth
+    assert abs(m.trial.start_ns - true_start) <= 10 * MS
+
+
+def test_every_fault_has_a_text():
+    m = make()
+    assert set(m.faults) == set(FAULTS)
+    assert all(FAULTS[k] for k in FAULTS)
