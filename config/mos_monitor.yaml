@@ -19,8 +19,8 @@ mos_monitor:
       right: -0.15
       use_markers: false
     axes:
-      forward: x
-      left: y
+      forward: "x"             # lab axis; quote it: rcl reads a bare y or n as a boolean
+      left: "y"
       enabled: [sagittal]      # add frontal for left/right margins
     lab_frame: world
     profiles_file: ""          # "" = the package's config/perturbations.yaml
