@@ -1,0 +1,279 @@
+"""A small, fast CDR codec for the few message types the replay reads and writes.
+
+Generic deserialization (rosbags' ``deserialize_cdr``, rclpy's ``deserialize_message``) builds a
+full message object, covariance arrays included: 10–25 µs per Odometry. The replay needs four
+fields of it, so this module pulls exactly those out of the bytes with
+:func:`struct.unpack_from` (about 1 µs), and serializes its output messages directly to bytes.
+
+The wire format (OMG XCDR1 as ROS 2 uses it):
+
+* a 4-byte encapsulation header: ``00 01 00 00`` = CDR little-endian, ``00 00 00 00`` = CDR
+  big-endian;
+* then the fields in declaration order, each primitive aligned to its own size (float64 to 8)
+  *relative to the end of the encapsulation header*, i.e. offset ``4 + k·size``;
+* a string is a uint32 length that counts the terminating NUL, then the bytes and the NUL;
+* a sequence is a uint32 element count, then the elements; a fixed array has no count.
+
+The fast path handles little-endian CDR. Anything else (big-endian data, or bytes that do not
+parse) goes to rosbags' deserializer for that type; if that fails too, :class:`CdrError` is
+raised with a reason. The decoders are tested against rosbags on random messages
+(``test/test_cdr.py``).
+
+Decoders return plain tuples, stamps as integer nanoseconds (``sec·10⁹ + nanosec``)::
+
+    decode_odometry(raw)        -> (stamp_ns, frame_id, (px, py, pz), (vx, vy, vz))
+    decode_header(raw)          -> (stamp_ns, frame_id)
+    decode_point_stamped(raw)   -> (stamp_ns, frame_id, (x, y, z))
+    decode_polygon_stamped(raw) -> (stamp_ns, frame_id, ((x, y, z), ...))
+
+Encoders return ``bytes`` in little-endian CDR, byte-identical to rosbags' ``serialize_cdr``
+(padding bytes are zero)::
+
+    encode_float64(value), encode_bool(flag), encode_header(stamp_ns, frame_id),
+    encode_point_stamped(stamp_ns, frame_id, (x, y, z)),
+    encode_polygon_stamped(stamp_ns, frame_id, [(x, y, z), ...])
+
+:func:`header_size` and the ``*_SIZE`` helpers give the serialized sizes the replay's batched
+output writer needs to lay out fixed-size records.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Callable, Sequence
+
+__all__ = [
+    "CdrError", "DECODERS", "ENCAPSULATION_LE", "decode", "decode_header", "decode_odometry",
+    "decode_point_stamped", "decode_polygon_stamped", "encode_bool", "encode_float64",
+    "encode_header", "encode_point_stamped", "encode_polygon_stamped", "header_size",
+    "point_stamped_size", "polygon_stamped_size", "split_stamp",
+]
+
+#: Encapsulation header of little-endian plain CDR.
+ENCAPSULATION_LE = b"\x00\x01\x00\x00"
+
+_HEAD = struct.Struct("<iII")          # stamp.sec, stamp.nanosec, frame_id length
+_U32 = struct.Struct("<I")
+_3D = struct.Struct("<3d")
+_3F = struct.Struct("<3f")
+_F64 = struct.Struct("<4sd")
+
+#: Offset of twist.twist.linear from pose.pose.position in an Odometry: position (3 float64),
+#: orientation (4), pose covariance (36); all float64 so no padding in between.
+_ODOM_TWIST_OFFSET = (3 + 4 + 36) * 8
+
+
+class CdrError(ValueError):
+    """Bytes that are not a valid serialization of the expected message type."""
+
+
+# -- fallback through rosbags -------------------------------------------------------------------
+
+_TYPESTORE = None
+
+
+def _typestore():
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+def _generic(raw: bytes, msgtype: str):
+    """rosbags' full deserializer, for big-endian or otherwise unusual bytes."""
+    try:
+        return _typestore().deserialize_cdr(raw, msgtype)
+    except Exception as exc:  # rosbags raises assorted errors for garbage
+        raise CdrError(f"not a valid {msgtype}: {exc}") from None
+
+
+def _stamp(header) -> tuple[int, str]:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec, header.frame_id
+
+
+def split_stamp(stamp_ns: int) -> tuple[int, int]:
+    """ns since the epoch → (sec, nanosec) as builtin_interfaces/Time holds them."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    if not -(2**31) <= sec < 2**31:
+        raise CdrError(f"stamp {stamp_ns} ns is outside the int32 seconds of a ROS Time")
+    return sec, nanosec
+
+
+# -- decoders -------------------------------------------------------------------------------------
+
+_FRAMES: dict[bytes, str] = {}
+
+
+def _frame(raw: bytes, length: int) -> str:
+    """frame_id string of ``length`` bytes (NUL included) starting at offset 16."""
+    if length == 0:
+        raise ValueError("string length 0 (a CDR string always holds its NUL)")
+    end = 16 + length - 1
+    if end >= len(raw) or raw[end] != 0:
+        raise ValueError("frame_id not NUL-terminated within the message")
+    key = raw[16:end]
+    frame = _FRAMES.get(key)
+    if frame is None:
+        frame = key.decode("utf-8")
+        if len(_FRAMES) < 256:
+            _FRAMES[key] = frame
+    return frame
+
+
+def _le(raw) -> bool:
+    return raw[0] == 0 and raw[1] == 1 and len(raw) >= 16
+
+
+def decode_header(raw: bytes) -> tuple[int, str]:
+    """std_msgs/msg/Header → (stamp_ns, frame_id)."""
+    try:
+        if _le(raw):
+            sec, nanosec, n = _HEAD.unpack_from(raw, 4)
+            return sec * 1_000_000_000 + nanosec, _frame(raw, n)
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        pass
+    return _stamp(_generic(raw, "std_msgs/msg/Header"))
+
+
+def decode_odometry(raw: bytes) -> tuple[int, str, tuple, tuple]:
+    """nav_msgs/msg/Odometry → (stamp_ns, frame_id, pose.pose.position, twist.twist.linear)."""
+    try:
+        if _le(raw):
+            sec, nanosec, n = _HEAD.unpack_from(raw, 4)
+            frame = _frame(raw, n)
+            pos = (16 + n + 3) & ~3                      # child_frame_id length, 4-aligned
+            (m,) = _U32.unpack_from(raw, pos)
+            if m == 0:
+                raise ValueError("child_frame_id length 0")
+            pos += 4 + m
+            pos += (4 - pos) & 7                         # 8-aligned relative to offset 4
+            position = _3D.unpack_from(raw, pos)
+            linear = _3D.unpack_from(raw, pos + _ODOM_TWIST_OFFSET)
+            if len(raw) < pos + _ODOM_TWIST_OFFSET + 48 + 288:
+                raise ValueError("message shorter than an Odometry")
+            return sec * 1_000_000_000 + nanosec, frame, position, linear
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        pass
+    msg = _generic(raw, "nav_msgs/msg/Odometry")
+    p, v = msg.pose.pose.position, msg.twist.twist.linear
+    stamp, frame = _stamp(msg.header)
+    return stamp, frame, (p.x, p.y, p.z), (v.x, v.y, v.z)
+
+
+def decode_point_stamped(raw: bytes) -> tuple[int, str, tuple]:
+    """geometry_msgs/msg/PointStamped → (stamp_ns, frame_id, (x, y, z))."""
+    try:
+        if _le(raw):
+            sec, nanosec, n = _HEAD.unpack_from(raw, 4)
+            frame = _frame(raw, n)
+            pos = 16 + n
+            pos += (4 - pos) & 7
+            return sec * 1_000_000_000 + nanosec, frame, _3D.unpack_from(raw, pos)
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        pass
+    msg = _generic(raw, "geometry_msgs/msg/PointStamped")
+    stamp, frame = _stamp(msg.header)
+    return stamp, frame, (msg.point.x, msg.point.y, msg.point.z)
+
+
+def decode_polygon_stamped(raw: bytes) -> tuple[int, str, tuple]:
+    """geometry_msgs/msg/PolygonStamped → (stamp_ns, frame_id, ((x, y, z), ...)) (float32
+    values widened to float)."""
+    try:
+        if _le(raw):
+            sec, nanosec, n = _HEAD.unpack_from(raw, 4)
+            frame = _frame(raw, n)
+            pos = (16 + n + 3) & ~3
+            (count,) = _U32.unpack_from(raw, pos)
+            pos += 4
+            if len(raw) < pos + 12 * count:
+                raise ValueError("fewer points than the sequence length says")
+            points = tuple(_3F.unpack_from(raw, pos + 12 * k) for k in range(count))
+            return sec * 1_000_000_000 + nanosec, frame, points
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        pass
+    msg = _generic(raw, "geometry_msgs/msg/PolygonStamped")
+    stamp, frame = _stamp(msg.header)
+    return stamp, frame, tuple((float(p.x), float(p.y), float(p.z)) for p in msg.polygon.points)
+
+
+#: Decoder of each supported input type.
+DECODERS: dict[str, Callable[[bytes], tuple]] = {
+    "nav_msgs/msg/Odometry": decode_odometry,
+    "std_msgs/msg/Header": decode_header,
+    "geometry_msgs/msg/PointStamped": decode_point_stamped,
+    "geometry_msgs/msg/PolygonStamped": decode_polygon_stamped,
+}
+
+
+def decode(raw: bytes, msgtype: str) -> tuple:
+    """Decode ``raw`` as ``msgtype`` (one of :data:`DECODERS`)."""
+    try:
+        decoder = DECODERS[msgtype]
+    except KeyError:
+        raise CdrError(f"no decoder for {msgtype}; supported: {', '.join(DECODERS)}") from None
+    return decoder(raw)
+
+
+# -- encoders -------------------------------------------------------------------------------------
+
+def header_size(frame_id: str) -> int:
+    """Bytes of encapsulation + a Header with this frame_id (no trailing padding)."""
+    return 4 + 8 + 4 + len(frame_id.encode("utf-8")) + 1
+
+
+def _pad8(size: int) -> int:
+    """Padding after ``size`` bytes so that the next float64 is 8-aligned relative to 4."""
+    return (4 - size) & 7
+
+
+def _pad4(size: int) -> int:
+    return (-size) & 3
+
+
+def point_stamped_size(frame_id: str) -> int:
+    """Serialized size of a PointStamped with this frame_id."""
+    size = header_size(frame_id)
+    return size + _pad8(size) + 24
+
+
+def polygon_stamped_size(frame_id: str, points: int) -> int:
+    """Serialized size of a PolygonStamped with this frame_id and number of points."""
+    size = header_size(frame_id)
+    return size + _pad4(size) + 4 + 12 * points
+
+
+def encode_float64(value: float) -> bytes:
+    """std_msgs/msg/Float64."""
+    return _F64.pack(ENCAPSULATION_LE, value)
+
+
+_BOOL = (ENCAPSULATION_LE + b"\x00", ENCAPSULATION_LE + b"\x01")
+
+
+def encode_bool(flag: bool) -> bytes:
+    """std_msgs/msg/Bool."""
+    return _BOOL[1 if flag else 0]
+
+
+def encode_header(stamp_ns: int, frame_id: str) -> bytes:
+    """std_msgs/msg/Header."""
+    sec, nanosec = split_stamp(stamp_ns)
+    name = frame_id.encode("utf-8")
+    return ENCAPSULATION_LE + _HEAD.pack(sec, nanosec, len(name) + 1) + name + b"\x00"
+
+
+def encode_point_stamped(stamp_ns: int, frame_id: str, point: Sequence[float]) -> bytes:
+    """geometry_msgs/msg/PointStamped."""
+    head = encode_header(stamp_ns, frame_id)
+    return head + b"\x00" * _pad8(len(head)) + _3D.pack(*point)
+
+
+def encode_polygon_stamped(stamp_ns: int, frame_id: str,
+                           points: Sequence[Sequence[float]]) -> bytes:
+    """geometry_msgs/msg/PolygonStamped (coordinates are float32 on the wire)."""
+    head = encode_header(stamp_ns, frame_id)
+    parts = [head, b"\x00" * _pad4(len(head)), _U32.pack(len(points))]
+    parts.extend(_3F.pack(*p) for p in points)
+    return b"".join(parts)

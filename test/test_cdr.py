@@ -1,0 +1,207 @@
+"""The fast CDR codec against rosbags' (de)serializer, on random messages.
+
+Decoders: every field the replay uses must equal what rosbags deserializes, for little-endian
+(the fast path) and big-endian (the fallback) bytes, any frame_id (empty, long, non-ASCII),
+any float (NaN, inf, subnormal). Garbage or truncated bytes raise CdrError, never another
+exception. Encoders: byte-identical to rosbags' serialize_cdr, and round-trip through rosbags'
+deserializer.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from mos_monitor import cdr
+
+from rosbags.typesys import Stores, get_typestore
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+T = TS.types
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+finite32 = st.floats(allow_nan=False, allow_infinity=False, width=32)
+frames = st.text(max_size=40)
+valid_ns = st.integers(0, (2**31 - 1) * 10**9)
+stamps = st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
+
+
+def same(a: float, b: float) -> bool:
+    """Bit-exact float equality (NaN equals NaN with the same bits)."""
+    return struct.pack("<d", a) == struct.pack("<d", b)
+
+
+def header(stamp, frame):
+    return T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=stamp[0], nanosec=stamp[1]), frame_id=frame)
+
+
+def odometry(stamp, frame, child, pos, vel, rest):
+    P, Q, V = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    return T["nav_msgs/msg/Odometry"](
+        header=header(stamp, frame), child_frame_id=child,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=T["geometry_msgs/msg/Pose"](position=P(x=pos[0], y=pos[1], z=pos[2]),
+                                            orientation=Q(x=rest, y=0.0, z=0.0, w=1.0)),
+            covariance=np.full(36, rest)),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=V(x=vel[0], y=vel[1], z=vel[2]),
+                                              angular=V(x=rest, y=rest, z=rest)),
+            covariance=np.full(36, -rest)))
+
+
+def ser(msg, msgtype, little_endian=True) -> bytes:
+    return bytes(TS.serialize_cdr(msg, msgtype, little_endian=little_endian))
+
+
+@settings(max_examples=300, deadline=None)
+@given(stamps, frames, frames, st.tuples(floats, floats, floats),
+       st.tuples(floats, floats, floats), floats, st.booleans())
+def test_odometry_matches_rosbags(stamp, frame, child, pos, vel, rest, little):
+    raw = ser(odometry(stamp, frame, child, pos, vel, rest), "nav_msgs/msg/Odometry", little)
+    ref = TS.deserialize_cdr(raw, "nav_msgs/msg/Odometry")
+    stamp_ns, got_frame, got_pos, got_vel = cdr.decode_odometry(raw)
+    assert stamp_ns == ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
+    assert got_frame == ref.header.frame_id == frame
+    p, v = ref.pose.pose.position, ref.twist.twist.linear
+    assert all(same(a, b) for a, b in zip(got_pos, (p.x, p.y, p.z)))
+    assert all(same(a, b) for a, b in zip(got_vel, (v.x, v.y, v.z)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, frames, st.booleans())
+def test_header_matches_rosbags(stamp, frame, little):
+    raw = ser(header(stamp, frame), "std_msgs/msg/Header", little)
+    assert cdr.decode_header(raw) == (stamp[0] * 10**9 + stamp[1], frame)
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, frames, st.tuples(floats, floats, floats), st.booleans())
+def test_point_stamped_matches_rosbags(stamp, frame, point, little):
+    msg = T["geometry_msgs/msg/PointStamped"](
+        header=header(stamp, frame), point=T["geometry_msgs/msg/Point"](x=point[0], y=point[1], z=point[2]))
+    raw = ser(msg, "geometry_msgs/msg/PointStamped", little)
+    stamp_ns, got_frame, got = cdr.decode_point_stamped(raw)
+    assert (stamp_ns, got_frame) == (stamp[0] * 10**9 + stamp[1], frame)
+    assert all(same(a, b) for a, b in zip(got, point))
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamps, frames, st.lists(st.tuples(finite32, finite32, finite32), max_size=12), st.booleans())
+def test_polygon_stamped_matches_rosbags(stamp, frame, points, little):
+    P32 = T["geometry_msgs/msg/Point32"]
+    msg = T["geometry_msgs/msg/PolygonStamped"](
+        header=header(stamp, frame),
+        polygon=T["geometry_msgs/msg/Polygon"](points=[P32(x=x, y=y, z=z) for x, y, z in points]))
+    raw = ser(msg, "geometry_msgs/msg/PolygonStamped", little)
+    ref = TS.deserialize_cdr(raw, "geometry_msgs/msg/PolygonStamped")
+    stamp_ns, got_frame, got = cdr.decode_polygon_stamped(raw)
+    assert (stamp_ns, got_frame) == (stamp[0] * 10**9 + stamp[1], frame)
+    assert got == tuple((float(p.x), float(p.y), float(p.z)) for p in ref.polygon.points)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=700), st.sampled_from(sorted(cdr.DECODERS)))
+def test_garbage_raises_cdr_error_only(raw, msgtype):
+    try:
+        cdr.decode(raw, msgtype)
+    except cdr.CdrError:
+        pass
+
+
+@pytest.mark.parametrize("cut", [0, 3, 4, 15, 17, 40, 200, 500, 700])
+def test_truncated_odometry_is_an_error(cut):
+    raw = ser(odometry((5, 6), "world", "com", (1.0, 2.0, 3.0), (4.0, 5.0, 6.0), 0.5),
+              "nav_msgs/msg/Odometry")
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_odometry(raw[:cut])
+
+
+def test_stamp_out_of_range():
+    with pytest.raises(cdr.CdrError, match="int32"):
+        cdr.encode_header(2**31 * 10**9, "bos")
+
+
+def test_unknown_type():
+    with pytest.raises(cdr.CdrError, match="no decoder"):
+        cdr.decode(b"\x00\x01\x00\x00", "std_msgs/msg/String")
+
+
+# -- encoders ---------------------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(floats)
+def test_float64_encoding(value):
+    raw = cdr.encode_float64(value)
+    assert raw == ser(T["std_msgs/msg/Float64"](data=value), "std_msgs/msg/Float64")
+    assert same(TS.deserialize_cdr(raw, "std_msgs/msg/Float64").data, value)
+
+
+@pytest.mark.parametrize("flag", [False, True])
+def test_bool_encoding(flag):
+    raw = cdr.encode_bool(flag)
+    assert raw == ser(T["std_msgs/msg/Bool"](data=flag), "std_msgs/msg/Bool")
+    assert TS.deserialize_cdr(raw, "std_msgs/msg/Bool").data is flag
+
+
+@settings(max_examples=200, deadline=None)
+@given(valid_ns, frames)
+def test_header_encoding(stamp_ns, frame):
+    sec, nanosec = divmod(stamp_ns, 10**9)
+    raw = cdr.encode_header(stamp_ns, frame)
+    assert raw == ser(header((sec, nanosec), frame), "std_msgs/msg/Header")
+    assert len(raw) == cdr.header_size(frame)
+
+
+@settings(max_examples=200, deadline=None)
+@given(valid_ns, frames, st.tuples(floats, floats, floats))
+def test_point_stamped_encoding(stamp_ns, frame, point):
+    raw = cdr.encode_point_stamped(stamp_ns, frame, point)
+    sec, nanosec = divmod(stamp_ns, 10**9)
+    ref = T["geometry_msgs/msg/PointStamped"](
+        header=header((sec, nanosec), frame),
+        point=T["geometry_msgs/msg/Point"](x=point[0], y=point[1], z=point[2]))
+    assert raw == ser(ref, "geometry_msgs/msg/PointStamped")
+    assert len(raw) == cdr.point_stamped_size(frame)
+    back = TS.deserialize_cdr(raw, "geometry_msgs/msg/PointStamped")
+    assert back.header.frame_id == frame
+    assert all(same(a, b) for a, b in zip((back.point.x, back.point.y, back.point.z), point))
+
+
+@settings(max_examples=200, deadline=None)
+@given(valid_ns, frames, st.lists(st.tuples(finite32, finite32, finite32), max_size=8))
+def test_polygon_stamped_encoding(stamp_ns, frame, points):
+    raw = cdr.encode_polygon_stamped(stamp_ns, frame, points)
+    sec, nanosec = divmod(stamp_ns, 10**9)
+    P32 = T["geometry_msgs/msg/Point32"]
+    ref = T["geometry_msgs/msg/PolygonStamped"](
+        header=header((sec, nanosec), frame),
+        polygon=T["geometry_msgs/msg/Polygon"](points=[P32(x=x, y=y, z=z) for x, y, z in points]))
+    assert raw == ser(ref, "geometry_msgs/msg/PolygonStamped")
+    assert len(raw) == cdr.polygon_stamped_size(frame, len(points))
+    back = TS.deserialize_cdr(raw, "geometry_msgs/msg/PolygonStamped")
+    assert [(p.x, p.y, p.z) for p in back.polygon.points] == [
+        tuple(float(np.float32(c)) for c in p) for p in points]
+
+
+def test_decoder_is_fast_enough():
+    """The point of the module: well under the ~12 µs of rosbags' Odometry deserialize."""
+    import time
+    raw = ser(odometry((5, 6), "world", "com", (1.0, 2.0, 3.0), (4.0, 5.0, 6.0), 0.5),
+              "nav_msgs/msg/Odometry")
+    n = 20000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        cdr.decode_odometry(raw)
+    fast = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    for _ in range(2000):
+        TS.deserialize_cdr(raw, "nav_msgs/msg/Odometry")
+    slow = (time.perf_counter() - t0) / 2000
+    assert fast < slow / 3, (fast, slow)
+    assert math.isfinite(fast)
