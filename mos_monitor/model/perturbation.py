@@ -205,7 +205,7 @@ class CompiledSchedule:
     """
 
     __slots__ = (
-        "omega", "gain", "scale", "is_zero", "end", "_pulses", "_w_times", "_w_accels",
+        "omega", "gain", "scale", "is_zero", "end", "_pulses", "_edges", "_w_times", "_w_accels",
         "_w_slopes", "_w_tail", "_w_first",
     )
 
@@ -224,6 +224,16 @@ class CompiledSchedule:
             (p.start, p.end, p.accel, -math.expm1(-self.omega * (p.end - p.start)))
             for p in schedule.pulses
             if p.accel != 0.0 and p.end > p.start
+        )
+        # For the array path: Δ = Σ_j c_j·ψ(t, T_j) over the distinct pulse edges T_j, with
+        # c_j = (K/Ω²)·(Σ p starting at T_j − Σ p ending at T_j). Back-to-back pulses share an
+        # edge, so Table 3's two pulses cost three exponentials, not four.
+        coefs: dict[float, float] = {}
+        for start, end, accel, _ in self._pulses:
+            coefs[start] = coefs.get(start, 0.0) + accel
+            coefs[end] = coefs.get(end, 0.0) - accel
+        self._edges = tuple(
+            (edge, self.scale * c) for edge, c in sorted(coefs.items()) if c != 0.0
         )
         self._w_times: tuple[float, ...] = ()
         self._w_accels: tuple[float, ...] = ()
@@ -290,20 +300,31 @@ class CompiledSchedule:
     # -- arrays -------------------------------------------------------------------------------
 
     def delta(self, t: np.ndarray | float) -> np.ndarray:
-        """Δ(t), m, over an array of trial times (s); the same arithmetic as :meth:`delta_at`."""
+        """Δ(t), m, over an array of trial times (s); equal to :meth:`delta_at` to round-off.
+
+        Pulses are summed edge by edge, Δ = Σ_j c_j·exp(Ω·min(t − T_j, 0)) (Eq. 13/14 with
+        ψ(t, T) = exp(−Ω·max(T − t, 0))), in place in one scratch buffer: one exponential per
+        distinct edge and no temporaries, which is what makes this path fast. After the last
+        planned acceleration Δ is set to exactly 0.
+        """
         t = np.asarray(t, dtype=float)
         if self.is_zero:
             return np.zeros_like(t)
         omega = self.omega
-        total = np.zeros_like(t)
-        for start, end, accel, shape in self._pulses:
-            inside = accel * -np.expm1(-omega * np.maximum(end - t, 0.0))
-            before = accel * np.exp(-omega * np.maximum(start - t, 0.0)) * shape
-            total = total + np.where(t >= end, 0.0, np.where(t >= start, inside, before))
-        total = total * self.scale
+        total = np.zeros(t.shape)
+        if self._edges:
+            buf = np.empty(t.shape)
+            for edge, coef in self._edges:
+                np.subtract(t, edge, out=buf)
+                np.minimum(buf, 0.0, out=buf)
+                np.multiply(buf, omega, out=buf)
+                np.exp(buf, out=buf)
+                np.multiply(buf, coef, out=buf)
+                np.add(total, buf, out=total)
         if self._w_times:
-            total = total + self._waveform(t)
-        return np.where(t >= self.end, 0.0, total)
+            np.add(total, self._waveform(t), out=total)
+        np.copyto(total, 0.0, where=t >= self.end)
+        return total
 
     def _waveform(self, t: np.ndarray) -> np.ndarray:
         times = np.asarray(self._w_times)
