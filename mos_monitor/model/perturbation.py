@@ -201,7 +201,7 @@ class CompiledSchedule:
     """One axis schedule prepared for one model: Δ(t) by array or by single sample.
 
     The scalar :meth:`delta_at` is the hot path of the live node and the replay (plain ``math``,
-    no allocation); :meth:`delta` is the same arithmetic over numpy arrays.
+    no allocation); :meth:`delta` gives the same Δ(t) (to round-off) over numpy arrays.
     """
 
     __slots__ = (
