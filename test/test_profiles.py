@@ -265,3 +265,4 @@ def test_unreadable_or_invalid_yaml_names_the_file(tmp_path, capsys):
     assert profiles_check([str(bad)]) == 2
     assert "bad.yaml" in capsys.readouterr().err
     assert profiles_check([]) == 2
+    assert "usage" in capsys.readouterr().err
