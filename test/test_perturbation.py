@@ -173,6 +173,9 @@ def test_square_pulse_as_waveform_with_duplicated_times(pulses, omega, gain):
     np.testing.assert_allclose([as_wave.delta_at(x) for x in t], ref, rtol=0, atol=1e-12)
     # Not trivially zero: the shift is centimetres.
     assert np.max(np.abs(ref)) > 0.05
+    # The sampled acceleration takes the later value at a jump, like the half-open pulses.
+    np.testing.assert_array_equal(AxisSchedule(waveform=w).accel(t),
+                                  pulses_from_pairs(pulses).accel(t))
 
 
 def test_triangle_waveform_matches_quadrature_exactly():
