@@ -278,3 +278,11 @@ def test_invalid_evaluator_axes_name_the_field(adult, bounds, axes, field):
     with pytest.raises(ConfigurationError) as info:
         MarginEvaluator(adult, bounds, axes=axes)
     assert info.value.field == field
+
+
+def test_evaluator_refuses_a_sample_with_the_wrong_number_of_axes():
+    from mos_monitor.model import Bounds, MarginEvaluator, Subject
+    ev = MarginEvaluator(Subject.from_measurements(1.75, 70.0),
+                         {"sagittal": Bounds(0.2, -0.06), "frontal": Bounds(0.15, -0.15)})
+    with pytest.raises(ValueError, match="one position and one velocity per enabled axis"):
+        ev.evaluate(0.0, (0.0,), (0.0,))

@@ -214,6 +214,10 @@ class MarginEvaluator:
             positions: CoM position relative to the platform on each enabled axis, m.
             velocities: CoM velocity relative to the platform on each enabled axis, m/s.
         """
+        if len(positions) != len(self.axes) or len(velocities) != len(self.axes):
+            raise ValueError(
+                f"expected one position and one velocity per enabled axis {self.axes}, got "
+                f"{len(positions)} and {len(velocities)}")
         out = []
         for name, omega, plan in self._plan:
             axes_out = []
