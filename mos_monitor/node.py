@@ -1,0 +1,580 @@
+"""The live margin-of-stability node (DESIGN §2): a thin ROS driver over :class:`Monitor`.
+
+Messages in → plain numbers → :class:`~mos_monitor.monitor.Monitor` → messages out. All model
+math lives in the Monitor and the model core, so that the bag replay, which calls the same
+Monitor, gives the same numbers for the same bag.
+
+Run:  ros2 run mos_monitor mos_monitor --ros-args --params-file config/mos_monitor.yaml
+
+Topics (remappable; ``~`` = ``/mos_monitor``):
+
+* in: ``com`` (nav_msgs/Odometry, or geometry_msgs/PointStamped with ``com.msg_type: point``),
+  ``platform`` (nav_msgs/Odometry), ``trial_start`` (std_msgs/Header), ``bos_markers``
+  (geometry_msgs/PolygonStamped);
+* out, one of each per computed CoM sample: ``~/margin/{forward,backward[,left,right],min}``
+  (std_msgs/Float64, the primary model), ``~/step_predicted`` (std_msgs/Bool, transient
+  local), ``~/xcom`` (geometry_msgs/PointStamped, frame ``bos``), ``~/bos``
+  (geometry_msgs/PolygonStamped, frame ``bos``) and, with ``compare_models``, every model
+  (the primary too) under ``~/hof``, ``~/nsh``, ``~/sh``: ``margin/*`` and ``step_predicted``;
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), every ``diagnostics.period`` s.
+
+Executor: a SingleThreadedExecutor (or the EventsExecutor with ``--executor events``) driven by
+``spin_once(timeout_sec=0.1)`` until SIGINT or SIGTERM sets a flag, so Ctrl-C and SIGTERM stop
+the node within ~0.1 s with exit code 0. Never the MultiThreadedExecutor: in rclpy 7.1.6 it
+drops most messages (shared ROS_ON_PYPI.md). An invalid configuration ends the process with
+exit code 2 and one line naming the parameter.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import signal
+import sys
+import time
+from typing import Any, Callable, Optional, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point32, PointStamped, PolygonStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult,
+)
+from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
+from rclpy.duration import Duration
+from rclpy.exceptions import (
+    InvalidParameterTypeException, InvalidParameterValueException, ParameterException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data,
+)
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Bool, Float64, Header
+
+from .diagnostics import DiagnosticsReporter, StatusRecord
+from .model import MODELS, Bounds, ConfigurationError, load_profiles
+from .monitor import AXIS_DIRECTIONS, Monitor, MonitorSample
+from .settings import (
+    NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, build_settings, check_value,
+    load_params_file, package_config_dir,
+)
+
+#: Frame of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
+BOS_FRAME = "bos"
+#: A backward jump of ROS time larger than this (a looped bag, /clock restarted) resets the
+#: monitor: its buffers, filters and trial belong to the time line that was left.
+CLOCK_JUMP_BACK_S = 0.1
+#: Executors this node can run on (both single-threaded; see the module docstring).
+EXECUTORS = ("single", "events")
+DEFAULT_EXECUTOR = "events"
+#: Exit code for an invalid configuration.
+EXIT_CONFIG = 2
+
+_BOS_PARAMS = ("bos.forward", "bos.backward", "bos.left", "bos.right")
+_TYPE_WORDS = {bool: "true or false", int: "a whole number", float:
+               "a floating-point number (write 2.0, not 2)", str: "a string",
+               list: "a list of strings"}
+
+
+# -- parameters -------------------------------------------------------------------------------
+
+def parameter_descriptor(spec: ParamSpec, choices: Optional[Sequence[str]] = None
+                         ) -> ParameterDescriptor:
+    """The ROS descriptor of one :class:`ParamSpec`: type, description (with units), range,
+    read-only flag, and the choices in ``additional_constraints``."""
+    kind = spec.kind
+    ptype = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+             list: ParameterType.PARAMETER_STRING_ARRAY}[kind]
+    desc = ParameterDescriptor(name=spec.name, type=ptype, description=spec.description,
+                               read_only=spec.read_only)
+    if kind is float and spec.minimum is not None and spec.maximum is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif kind is int and spec.minimum is not None and spec.maximum is not None:
+        desc.integer_range = [IntegerRange(
+            from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    options = choices if choices is not None else spec.choices
+    if options is not None:
+        prefix = "each one of" if kind is list else "one of"
+        desc.additional_constraints = f"{prefix}: {', '.join(options)}"
+    elif spec.minimum is not None or spec.maximum is not None:
+        desc.additional_constraints = f"from {spec.minimum} to {spec.maximum}"
+    return desc
+
+
+def _bounds_from(values: dict[str, Any]) -> dict[str, Bounds]:
+    for upper, lower in (("bos.forward", "bos.backward"), ("bos.left", "bos.right")):
+        if not values[upper] > values[lower]:
+            raise ConfigurationError(
+                upper, f"{values[upper]} m must be greater than {lower} = {values[lower]} m")
+    return {"sagittal": Bounds(values["bos.forward"], values["bos.backward"]),
+            "frontal": Bounds(values["bos.left"], values["bos.right"])}
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths given inside ``--ros-args`` sections of ``args``."""
+    out, in_ros, it = [], False, iter(args)
+    for token in it:
+        if token == "--ros-args":
+            in_ros = True
+        elif token == "--":
+            in_ros = False
+        elif in_ros and token == "--params-file":
+            path = next(it, None)
+            if path is not None:
+                out.append(path)
+    return out
+
+
+def _stamp_ns(stamp: TimeMsg) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# -- the node ---------------------------------------------------------------------------------
+
+class _Outputs:
+    """Prebuilt publishers and reusable messages of one set of margin topics."""
+
+    __slots__ = ("axes", "min_pub", "min_msg", "step_pub", "step_msg")
+
+    def __init__(self, node: Node, prefix: str, axes: Sequence[str], step_qos: QoSProfile,
+                 qos: QoSProfile) -> None:
+        self.axes = []
+        for axis in axes:
+            pair = []
+            for direction in AXIS_DIRECTIONS[axis]:
+                pair.append(node.create_publisher(Float64, f"{prefix}margin/{direction}", qos))
+                pair.append(Float64())
+            self.axes.append(tuple(pair))
+        self.min_pub = node.create_publisher(Float64, f"{prefix}margin/min", qos)
+        self.min_msg = Float64()
+        self.step_pub = node.create_publisher(Bool, f"{prefix}step_predicted", step_qos)
+        self.step_msg = Bool()
+
+    def publish(self, margins, step: bool) -> None:
+        msg = self.min_msg
+        msg.data = margins.min
+        self.min_pub.publish(msg)
+        smsg = self.step_msg
+        smsg.data = step
+        self.step_pub.publish(smsg)
+        for (plus_pub, plus_msg, minus_pub, minus_msg), am in zip(self.axes, margins.axes):
+            plus_msg.data = am.plus
+            plus_pub.publish(plus_msg)
+            minus_msg.data = am.minus
+            minus_pub.publish(minus_msg)
+
+    def publish_step(self, step: bool) -> None:
+        self.step_msg.data = step
+        self.step_pub.publish(self.step_msg)
+
+
+def _guarded(method: Callable) -> Callable:
+    """A callback that logs (throttled) and counts an unexpected exception instead of letting
+    it end the node: bad input must never stop the monitor."""
+
+    @functools.wraps(method)
+    def wrapper(self: "MonitorNode", *args: Any) -> Any:
+        try:
+            return method(self, *args)
+        except Exception as exc:  # noqa: BLE001 - the node must keep running
+            self.internal_errors += 1
+            self.last_internal_error = f"{method.__name__}: {type(exc).__name__}: {exc}"
+            self.get_logger().error(self.last_internal_error, throttle_duration_sec=5.0)
+            return None
+
+    return wrapper
+
+
+class MonitorNode(Node):
+    """The ``mos_monitor`` node.
+
+    Args:
+        params_files: ``--params-file`` paths to check for unknown parameter names (rcl
+            silently ignores them; a typo in a lab's YAML must not go unnoticed).
+        **kwargs: passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides`` in tests).
+
+    Raises:
+        ConfigurationError: an invalid parameter value, naming the parameter.
+    """
+
+    def __init__(self, *, params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
+        self.internal_errors = 0
+        self.last_internal_error = ""
+        for path in params_files:
+            load_params_file(path, self.get_name())
+        values, profiles = self._declare_parameters()
+        self.settings: MonitorSettings = build_settings(values, profiles=profiles)
+        self.monitor = Monitor(self.settings)
+        self._values = dict(self.settings.values)
+        self._primary = self.settings.primary
+        self._last_step: Optional[bool] = None
+        self._diag = DiagnosticsReporter()
+
+        # Publishers: reliable (reaches best-effort and reliable subscribers alike).
+        out_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+        step_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        axes = self.settings.axes
+        self._primary_out = _Outputs(self, "~/", axes, step_qos, out_qos)
+        self._model_outs: list[Optional[_Outputs]] = [None] * len(MODELS)
+        if self.settings["compare_models"]:
+            self._model_outs = [_Outputs(self, f"~/{m}/", axes, step_qos, out_qos)
+                                for m in MODELS]
+        self._xcom_pub = self.create_publisher(PointStamped, "~/xcom", out_qos)
+        self._xcom_msg = PointStamped()
+        self._xcom_msg.header.frame_id = BOS_FRAME
+        self._bos_pub = self.create_publisher(PolygonStamped, "~/bos", out_qos)
+        self._bos_msg = PolygonStamped()
+        self._bos_msg.header.frame_id = BOS_FRAME
+        self._bos_points = [Point32() for _ in range(4)]
+        self._bos_msg.polygon.points = self._bos_points
+        self._sag = axes.index("sagittal") if "sagittal" in axes else None
+        self._front = axes.index("frontal") if "frontal" in axes else None
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+        # Subscriptions: sensor data (best effort) unless qos.reliable.
+        if self.settings["qos.reliable"]:
+            in_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            event_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        else:
+            in_qos = qos_profile_sensor_data
+            event_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        if self.settings["com.msg_type"] == "point":
+            self.create_subscription(PointStamped, "com", self._on_com_point, in_qos)
+        else:
+            self.create_subscription(Odometry, "com", self._on_com_odometry, in_qos)
+        self.create_subscription(Odometry, "platform", self._on_platform, in_qos)
+        self.create_subscription(Header, "trial_start", self._on_trial_start, event_qos)
+        self.create_subscription(PolygonStamped, "bos_markers", self._on_bos_markers, event_qos)
+
+        # Run-time parameter changes, clock jumps, diagnostics on the steady clock (they keep
+        # coming with use_sim_time and no /clock).
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(
+                nanoseconds=-int(CLOCK_JUMP_BACK_S * 1e9)), on_clock_change=True),
+            post_callback=self._on_clock_jump)
+        self._diag_last = time.monotonic()
+        self.create_timer(self.settings["diagnostics.period"], self._on_diagnostics_timer,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._publish_steps(False)
+        self.get_logger().info(
+            f"ready: primary model {MODELS[self._primary]}, axes {', '.join(axes)}, armed "
+            f"profile {self.settings['profile'] or '(none)'}, onset {self.settings['onset.source']},"
+            f" com {self.settings['com.msg_type']}, "
+            f"{'reliable' if self.settings['qos.reliable'] else 'best-effort'} inputs")
+
+    # -- start-up ----------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> tuple[dict[str, Any], dict]:
+        values: dict[str, Any] = {}
+        profiles = None
+        for spec in PARAMETERS:
+            choices = None
+            if spec.name == "profile":
+                profiles = self._load_profiles(values["profiles_file"])
+                choices = ("''",) + tuple(profiles)
+            values[spec.name] = self._declare(spec, parameter_descriptor(spec, choices))
+        return values, profiles
+
+    @staticmethod
+    def _load_profiles(path: str) -> dict:
+        path = path or str(package_config_dir() / "perturbations.yaml")
+        try:
+            return load_profiles(path)
+        except ConfigurationError as exc:
+            raise ConfigurationError("profiles_file", str(exc)) from None
+
+    def _declare(self, spec: ParamSpec, descriptor: ParameterDescriptor) -> Any:
+        default = list(spec.default) if isinstance(spec.default, list) else spec.default
+        try:
+            param = self.declare_parameter(spec.name, default, descriptor)
+        except InvalidParameterTypeException:
+            given = self._override(spec.name)
+            raise ConfigurationError(
+                spec.name, f"expected {_TYPE_WORDS[spec.kind]}, got {given!r}") from None
+        except (InvalidParameterValueException, ParameterException) as exc:
+            given = self._override(spec.name)
+            check_value(spec.name, given)  # raises the table's own message
+            raise ConfigurationError(spec.name, f"{given!r} rejected: {exc}") from None
+        value = param.value
+        return check_value(spec.name, list(value) if spec.kind is list else value)
+
+    def _override(self, name: str) -> Any:
+        override = getattr(self, "_parameter_overrides", {}).get(name)
+        return None if override is None else override.value
+
+    # -- run-time parameters -----------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        try:
+            for p in params:
+                if p.name not in SPECS:
+                    continue  # use_sim_time and rclpy's own parameters
+                value = p.value
+                if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
+                    value = list(value)
+                changes[p.name] = check_value(p.name, value)
+            new = {**self._values, **changes}
+            bounds = _bounds_from(new) if any(n in changes for n in _BOS_PARAMS) else None
+            if "profile" in changes:
+                self.monitor.arm(changes["profile"])  # validates; the last step that may fail
+        except ConfigurationError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if "model" in changes:
+            self._primary = MODELS.index(changes["model"])
+            self.monitor.set_primary(changes["model"])
+        if "step.debounce_samples" in changes:
+            self.monitor.set_debounce(changes["step.debounce_samples"])
+        if bounds is not None:
+            self.monitor.set_static_bounds(bounds)
+        self._values = new
+        if changes:
+            self.get_logger().info("parameters changed: " + ", ".join(
+                f"{k}={v!r}" for k, v in changes.items()))
+        return SetParametersResult(successful=True)
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    @_guarded
+    def _on_com_odometry(self, msg: Odometry) -> None:
+        header = msg.header
+        p = msg.pose.pose.position
+        v = msg.twist.twist.linear
+        sample = self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id,
+                                     (p.x, p.y, p.z), (v.x, v.y, v.z))
+        if sample is not None:
+            self._publish(sample, header.stamp)
+
+    @_guarded
+    def _on_com_point(self, msg: PointStamped) -> None:
+        header = msg.header
+        p = msg.point
+        sample = self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id, (p.x, p.y, p.z))
+        if sample is not None:
+            self._publish(sample, header.stamp)
+
+    @_guarded
+    def _on_platform(self, msg: Odometry) -> None:
+        header = msg.header
+        p = msg.pose.pose.position
+        v = msg.twist.twist.linear
+        self.monitor.on_platform(_stamp_ns(header.stamp), header.frame_id,
+                                 (p.x, p.y, p.z), (v.x, v.y, v.z))
+
+    @_guarded
+    def _on_trial_start(self, msg: Header) -> None:
+        name = msg.frame_id
+        ok = self.monitor.on_trial_start(_stamp_ns(msg.stamp), name)
+        if ok:
+            self.get_logger().info(
+                f"trial start at {_stamp_ns(msg.stamp) * 1e-9:.3f} s, profile "
+                f"{(self.monitor.trial.profile.name if self.monitor.trial.profile else '(none)')}")
+        else:
+            self.get_logger().warn(f"trial_start names an unknown profile {name!r}; margins "
+                                   "suppressed until the next valid trigger")
+
+    @_guarded
+    def _on_bos_markers(self, msg: PolygonStamped) -> None:
+        self.monitor.on_bos_markers(_stamp_ns(msg.header.stamp), msg.header.frame_id,
+                                    [(q.x, q.y, q.z) for q in msg.polygon.points])
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        change = getattr(jump.clock_change, "name", str(jump.clock_change))
+        if jump.delta.nanoseconds < 0:
+            reason = f"clock jumped back by {-jump.delta.nanoseconds * 1e-9:.3f} s"
+        else:
+            reason = f"clock changed ({change})"
+        self.monitor.reset(reason)
+        self._publish_steps(False)
+        self.get_logger().warn(f"monitor reset: {reason}")
+
+    # -- outputs -----------------------------------------------------------------------------
+
+    def _publish(self, sample: MonitorSample, stamp: TimeMsg) -> None:
+        margins = sample.margins
+        primary = self._primary
+        pm = margins[primary]
+        step = sample.step[primary]
+        self._primary_out.publish(pm, step)
+        self._last_step = step
+
+        axes = pm.axes
+        sag, front = self._sag, self._front
+        xmsg = self._xcom_msg
+        xmsg.header.stamp = stamp
+        point = xmsg.point
+        point.x = axes[sag].xcom if sag is not None else 0.0
+        point.y = axes[front].xcom if front is not None else 0.0
+        self._xcom_pub.publish(xmsg)
+
+        values = self._values
+        if sag is not None:
+            fwd, bwd = axes[sag].bos_upper, axes[sag].bos_lower
+        else:
+            fwd, bwd = values["bos.forward"], values["bos.backward"]
+        if front is not None:
+            left, right = axes[front].bos_upper, axes[front].bos_lower
+        else:
+            left, right = values["bos.left"], values["bos.right"]
+        pts = self._bos_points
+        pts[0].x, pts[0].y = fwd, left
+        pts[1].x, pts[1].y = fwd, right
+        pts[2].x, pts[2].y = bwd, right
+        pts[3].x, pts[3].y = bwd, left
+        bmsg = self._bos_msg
+        bmsg.header.stamp = stamp
+        self._bos_pub.publish(bmsg)
+
+        for out, m, s in zip(self._model_outs, margins, sample.step):
+            if out is not None:
+                out.publish(m, s)
+
+    def _publish_steps(self, step: bool) -> None:
+        self._last_step = step
+        self._primary_out.publish_step(step)
+        for out in self._model_outs:
+            if out is not None:
+                out.publish_step(step)
+
+    @_guarded
+    def _on_diagnostics_timer(self) -> None:
+        now = time.monotonic()
+        elapsed, self._diag_last = now - self._diag_last, now
+        records = self.diagnostics_records(elapsed)
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [_status_msg(r, self.get_fully_qualified_name()) for r in records]
+        self._diag_pub.publish(array)
+
+    def diagnostics_records(self, elapsed_s: float) -> list[StatusRecord]:
+        """The statuses for the period that just ended (also used by tests)."""
+        now_ns = self.get_clock().now().nanoseconds
+        records = self._diag.report(self.monitor, elapsed_s, step_predicted=self._last_step,
+                                    now_ns=now_ns, primary=MODELS[self._primary])
+        if self.internal_errors:
+            records.append(StatusRecord(
+                2, "mos_monitor: node", f"{self.internal_errors} unexpected errors in callbacks",
+                (("internal errors", str(self.internal_errors)),
+                 ("last", self.last_internal_error))))
+        return records
+
+
+def _status_msg(record: StatusRecord, hardware_id: str) -> DiagnosticStatus:
+    status = DiagnosticStatus()
+    status.level = bytes((record.level,))
+    status.name = record.name
+    status.message = record.message
+    status.hardware_id = hardware_id
+    status.values = [KeyValue(key=k, value=v) for k, v in record.values]
+    return status
+
+
+# -- process ----------------------------------------------------------------------------------
+
+def make_executor(kind: str = DEFAULT_EXECUTOR):
+    """A single-threaded executor: ``single`` (rclpy's SingleThreadedExecutor) or ``events``
+    (rclpy.experimental.EventsExecutor)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind == "single":
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    raise ValueError(f"unknown executor {kind!r}; expected one of {EXECUTORS}")
+
+
+class StopFlag:
+    """SIGINT/SIGTERM handlers that only set a flag; the spin loop checks it every 0.1 s."""
+
+    def __init__(self) -> None:
+        self.signal: Optional[int] = None
+        self._previous = {}
+
+    def install(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, _frame: Any) -> None:
+        self.signal = signum
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+
+def pop_executor_option(args: list[str]) -> tuple[str, list[str]]:
+    """Take ``--executor KIND`` (before ``--ros-args``) out of ``args``."""
+    args = list(args)
+    kind = DEFAULT_EXECUTOR
+    end = args.index("--ros-args") if "--ros-args" in args else len(args)
+    for i in range(end):
+        token = args[i]
+        if token == "--executor" and i + 1 < end:
+            kind = args[i + 1]
+            del args[i:i + 2]
+            break
+        if token.startswith("--executor="):
+            kind = token.split("=", 1)[1]
+            del args[i]
+            break
+    return kind, args
+
+
+def spin_until_stopped(node: Node, stop: StopFlag, executor_kind: str = DEFAULT_EXECUTOR
+                       ) -> None:
+    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set."""
+    executor = make_executor(executor_kind)
+    executor.add_node(node)
+    try:
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Console entry point ``mos_monitor``. Returns the exit code (0, or 2 for a bad
+    configuration)."""
+    args = list(sys.argv if argv is None else argv)
+    executor_kind, args = pop_executor_option(args)
+    if executor_kind not in EXECUTORS:
+        print(f"{NODE_NAME}: --executor: {executor_kind!r} is not one of {list(EXECUTORS)}",
+              file=sys.stderr)
+        return EXIT_CONFIG
+    stop = StopFlag().install()
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - e.g. a params file rcl cannot parse
+        print(f"{NODE_NAME}: cannot start: {str(exc).splitlines()[0] if str(exc) else exc!r}",
+              file=sys.stderr)
+        return EXIT_CONFIG
+    node = None
+    try:
+        try:
+            node = MonitorNode(params_files=params_files(args))
+        except ConfigurationError as exc:
+            print(f"{NODE_NAME}: invalid configuration: parameter {exc.field}: {exc.reason}",
+                  file=sys.stderr)
+            return EXIT_CONFIG
+        spin_until_stopped(node, stop, executor_kind)
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

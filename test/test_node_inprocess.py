@@ -1,0 +1,322 @@
+"""The node's callbacks in this process: parameters and descriptors, start-up errors, run-time
+changes, every kind of bad input (counted, reported, nothing published), the clock-jump reset.
+
+The same behaviours are exercised over DDS against the node in its own process in
+test_node_e2e.py; here they are fast and exhaustive.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rcl_interfaces.msg import ParameterType  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.time import Time  # noqa: E402
+
+from mos_monitor import diagnostics as diag  # noqa: E402
+from mos_monitor.model import MODELS, ConfigurationError  # noqa: E402
+from mos_monitor.monitor import FAULTS, Monitor  # noqa: E402
+from mos_monitor.node import MonitorNode, params_files, pop_executor_option  # noqa: E402
+from mos_monitor.settings import PARAMETERS, build_settings  # noqa: E402
+from ros_helpers import odometry, ros_context, trigger, write_params  # noqa: E402,F401
+
+pytestmark = pytest.mark.ros
+
+S = 1_000_000_000
+T0 = 1000 * S
+DT = 10_000_000
+
+
+class Spy:
+    """Replaces ``publish`` of every publisher of the node's own topics; records messages."""
+
+    def __init__(self, node: MonitorNode) -> None:
+        self.sent: dict[str, list] = {}
+        for pub in node.publishers:
+            topic = pub.topic_name
+            if topic.startswith("/mos_monitor/") or topic == "/diagnostics":
+                self.sent[topic] = []
+                pub.publish = self.sent[topic].append
+
+    def clear(self) -> None:
+        for v in self.sent.values():
+            v.clear()
+
+    def total(self) -> int:
+        return sum(len(v) for v in self.sent.values())
+
+    def last(self, topic: str):
+        return self.sent[topic][-1]
+
+
+def make_node(profiles, /, **overrides) -> MonitorNode:
+    values = {"profiles_file": str(profiles), **overrides}
+    return MonitorNode(parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+
+
+@pytest.fixture
+def node(ros_context, profiles_file):
+    n = make_node(profiles_file, **{"axes.enabled": ["sagittal", "frontal"]})
+    yield n
+    n.destroy_node()
+
+
+def good(node: MonitorNode, stamp: int, x: float = 0.02, y: float = 0.01) -> None:
+    node._on_platform(odometry(stamp, (0.3, -0.1, 0.0), (0.0, 0.0, 0.0)))
+    node._on_com_odometry(odometry(stamp, (0.3 + x, -0.1 + y, 0.9), (0.0, 0.0, 0.0)))
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+def test_every_parameter_declared_with_descriptor(node):
+    for spec in PARAMETERS:
+        assert node.has_parameter(spec.name), spec.name
+        d = node.describe_parameter(spec.name)
+        assert d.description == spec.description
+        assert d.read_only == spec.read_only
+        value = node.get_parameter(spec.name).value
+        if spec.name not in ("profiles_file", "axes.enabled"):
+            assert value == spec.default, spec.name
+        if spec.kind is float and spec.minimum is not None:
+            assert d.type == ParameterType.PARAMETER_DOUBLE
+            (r,) = d.floating_point_range
+            assert (r.from_value, r.to_value) == (spec.minimum, spec.maximum)
+        if spec.kind is int:
+            (r,) = d.integer_range
+            assert (r.from_value, r.to_value) == (spec.minimum, spec.maximum)
+        if spec.choices:
+            assert all(c in d.additional_constraints for c in spec.choices)
+    profile = node.describe_parameter("profile")
+    assert not profile.read_only and "large_backward" in profile.additional_constraints
+    assert node.describe_parameter("axes.enabled").type == ParameterType.PARAMETER_STRING_ARRAY
+
+
+def test_read_only_and_run_time_parameters(node):
+    (r,) = node.set_parameters([Parameter("subject.mass", value=80.0)])
+    assert not r.successful and "read-only" in r.reason
+    (r,) = node.set_parameters([Parameter("profile", value="no_such")])
+    assert not r.successful and "no_such" in r.reason and "large_backward" in r.reason
+    assert node.monitor.armed_profile is None
+    (r,) = node.set_parameters([Parameter("profile", value="large_backward")])
+    assert r.successful and node.monitor.armed_profile.name == "large_backward"
+    assert node.get_parameter("profile").value == "large_backward"
+    (r,) = node.set_parameters([Parameter("bos.forward", value=5.0)])  # above the range
+    assert not r.successful
+    (r,) = node.set_parameters([Parameter("bos.forward", value=-0.1)])  # behind the heel
+    assert not r.successful and "bos.forward" in r.reason and "bos.backward" in r.reason
+    (r,) = node.set_parameters([Parameter("step.debounce_samples", value=0)])
+    assert not r.successful
+    (r,) = node.set_parameters([Parameter("model", value="bogus")])
+    assert not r.successful and "bogus" in r.reason
+    assert node.get_parameter("bos.forward").value == pytest.approx(0.20)
+
+
+def test_run_time_changes_take_effect(node):
+    spy = Spy(node)
+    good(node, T0)
+    nsh_min = spy.last("/mos_monitor/margin/min").data
+    assert spy.last("/mos_monitor/nsh/margin/min").data == nsh_min
+    r = node.set_parameters_atomically([Parameter("model", value="sh"),
+                                        Parameter("bos.forward", value=0.10),
+                                        Parameter("step.debounce_samples", value=2)])
+    assert r.successful, r.reason
+    good(node, T0 + DT, x=0.12)
+    assert spy.last("/mos_monitor/margin/min").data == spy.last("/mos_monitor/sh/margin/min").data
+    assert spy.last("/mos_monitor/margin/forward").data == pytest.approx(0.10 - 0.12, abs=1e-12)
+    assert spy.last("/mos_monitor/step_predicted").data is False  # debounce 2: not yet
+    good(node, T0 + 2 * DT, x=0.12)
+    assert spy.last("/mos_monitor/step_predicted").data is True
+    (r,) = node.set_parameters([Parameter("bos.backward", value=0.2)])  # not behind the toe
+    assert not r.successful
+
+
+def test_rejected_atomic_change_applies_nothing(node):
+    r = node.set_parameters_atomically([Parameter("model", value="hof"),
+                                        Parameter("profile", value="nope")])
+    assert not r.successful
+    assert node.get_parameter("model").value == "nsh"
+    spy = Spy(node)
+    good(node, T0)
+    assert spy.last("/mos_monitor/margin/min").data == spy.last("/mos_monitor/nsh/margin/min").data
+
+
+@pytest.mark.parametrize("overrides, field", [
+    ({"subject.mass": 5.0}, "subject.mass"),
+    ({"subject.height": 2}, "subject.height"),          # an int where a double is declared
+    ({"model": "foo"}, "model"),
+    ({"profile": "foo"}, "profile"),
+    ({"bos.forward": -0.1}, "bos.forward"),
+    ({"axes.left": "x"}, "axes.left"),
+    ({"axes.enabled": ["sagittal", "up"]}, "axes.enabled"),
+    ({"profiles_file": "/nonexistent/profiles.yaml"}, "profiles_file"),
+])
+def test_invalid_start_up_configuration_names_the_parameter(ros_context, profiles_file,
+                                                            overrides, field):
+    with pytest.raises(ConfigurationError) as info:
+        make_node(profiles_file, **overrides)
+    assert info.value.field == field
+
+
+def test_unknown_name_in_params_file(ros_context, tmp_path):
+    path = write_params(tmp_path / "p.yaml", {"subjct.height": 1.8})
+    with pytest.raises(ConfigurationError, match="subjct.height: unknown parameter"):
+        MonitorNode(params_files=[str(path)])
+
+
+def test_command_line_helpers():
+    assert params_files(["x", "--ros-args", "--params-file", "a.yaml", "-r", "a:=b", "--",
+                         "--params-file", "no", "--ros-args", "--params-file", "b.yaml"]) == [
+        "a.yaml", "b.yaml"]
+    assert pop_executor_option(["prog", "--executor", "single", "--ros-args", "-r", "a:=b"]) == (
+        "single", ["prog", "--ros-args", "-r", "a:=b"])
+    assert pop_executor_option(["prog", "--ros-args", "--executor", "x"])[0] == "events"
+
+
+# -- samples ---------------------------------------------------------------------------------
+
+def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, profiles_file):
+    spy = Spy(node)
+    node._on_trial_start(trigger(T0, "large_left"))
+    twin = Monitor(build_settings({"profiles_file": str(profiles_file),
+                                   "axes.enabled": ["sagittal", "frontal"]}))
+    twin.on_trial_start(T0, "large_left")
+    stamp = T0 + 2_100_000_000
+    twin.on_platform(stamp, "world", (0.3, -0.1, 0.0), (0.0, 0.0, 0.0))
+    expected = twin.on_com(stamp, "world", (0.3 + 0.02, -0.1 + 0.01, 0.9), (0.0, 0.0, 0.0))
+    good(node, stamp)
+    topics = [t for t in spy.sent if t != "/diagnostics"]
+    assert len(topics) == 4 * 6 + 2  # 5 margins + step for ~/ and each model; xcom, bos
+    for t in topics:
+        assert len(spy.sent[t]) == 1, t
+    for prefix, k in [("/mos_monitor/", 1)] + [(f"/mos_monitor/{m}/", i)
+                                                for i, m in enumerate(MODELS)]:
+        m = expected.margins[k]
+        assert spy.last(prefix + "margin/forward").data == m.axes[0].plus
+        assert spy.last(prefix + "margin/backward").data == m.axes[0].minus
+        assert spy.last(prefix + "margin/left").data == m.axes[1].plus
+        assert spy.last(prefix + "margin/right").data == m.axes[1].minus
+        assert spy.last(prefix + "margin/min").data == m.min
+        assert spy.last(prefix + "step_predicted").data == expected.step[k]
+    xcom = spy.last("/mos_monitor/xcom")
+    nsh = expected.margins[1]
+    assert (xcom.point.x, xcom.point.y) == (nsh.axes[0].xcom, nsh.axes[1].xcom)
+    assert xcom.header.frame_id == "bos" and xcom.header.stamp.sec == stamp // S
+    assert xcom.header.stamp.nanosec == stamp % S
+    bos = spy.last("/mos_monitor/bos")
+    xs = sorted({round(p.x, 5) for p in bos.polygon.points})
+    ys = sorted({round(p.y, 5) for p in bos.polygon.points})
+    assert xs == pytest.approx([nsh.axes[0].bos_lower, nsh.axes[0].bos_upper], abs=1e-6)
+    assert ys == pytest.approx([nsh.axes[1].bos_lower, nsh.axes[1].bos_upper], abs=1e-6)
+    assert ys[1] - ys[0] == pytest.approx(0.30, abs=1e-6)  # shifted, not stretched
+
+
+BAD_INPUTS = {
+    "com_nonfinite": lambda n, t: n._on_com_odometry(odometry(t + DT, (math.nan, 0, 0.9))),
+    "com_stamp_backwards": lambda n, t: n._on_com_odometry(odometry(t - DT, (0.3, 0, 0.9))),
+    "com_stamp_duplicate": lambda n, t: n._on_com_odometry(odometry(t, (0.3, 0, 0.9))),
+    "com_frame": lambda n, t: n._on_com_odometry(odometry(t + DT, (0.3, 0, 0.9),
+                                                          frame_id="mocap")),
+    "platform_stale": lambda n, t: n._on_com_odometry(odometry(t + S, (0.3, 0, 0.9))),
+    "platform_nonfinite": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0),
+                                                               (math.inf, 0, 0))),
+    "platform_frame": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0), frame_id="odom")),
+    "platform_stamp_backwards": lambda n, t: n._on_platform(odometry(t - DT, (0, 0, 0))),
+    "trigger_unknown_profile": lambda n, t: n._on_trial_start(trigger(t, "no_such_profile")),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_INPUTS))
+def test_bad_input_is_counted_reported_and_publishes_nothing(node, kind):
+    for k in range(5):
+        good(node, T0 + k * DT)
+    last = T0 + 4 * DT
+    node.diagnostics_records(1.0)
+    spy = Spy(node)
+    BAD_INPUTS[kind](node, last)
+    if kind == "trigger_unknown_profile":  # the next samples are suppressed too
+        good(node, last + DT)
+        assert node.monitor.faults["trial_suppressed"].count == 1
+    assert spy.total() == 0
+    assert node.monitor.faults[kind].count == 1
+    records = {r.name: r for r in node.diagnostics_records(1.0)}
+    assert FAULTS[kind] in records[diag.INPUTS].message
+    assert records[diag.INPUTS].level >= diag.WARN
+    # and the node keeps going
+    node._on_trial_start(trigger(last + 2 * S))
+    good(node, last + 2 * S + DT)
+    assert len(spy.sent["/mos_monitor/margin/min"]) == 1
+
+
+def test_missing_platform(node):
+    spy = Spy(node)
+    node._on_com_odometry(odometry(T0, (0.3, 0, 0.9)))
+    assert spy.total() == 0 and node.monitor.faults["platform_missing"].count == 1
+    (inputs, _trial) = node.diagnostics_records(1.0)
+    assert inputs.level == diag.ERROR and FAULTS["platform_missing"] in inputs.message
+
+
+def test_unexpected_exception_in_a_callback_is_counted_not_raised(node):
+    node._on_com_odometry(None)  # not a message at all
+    assert node.internal_errors == 1
+    records = node.diagnostics_records(1.0)
+    assert records[-1].level == diag.ERROR and "unexpected" in records[-1].message
+
+
+def test_diagnostics_array(node):
+    spy = Spy(node)
+    good(node, T0)
+    node._on_diagnostics_timer()
+    (array,) = spy.sent["/diagnostics"]
+    names = [s.name for s in array.status]
+    assert names == [diag.INPUTS, diag.TRIAL]
+    assert all(isinstance(s.level, bytes) and s.hardware_id == "/mos_monitor"
+               for s in array.status)
+
+
+def test_point_input(ros_context, profiles_file):
+    n = make_node(profiles_file, **{"com.msg_type": "point"})
+    try:
+        from geometry_msgs.msg import PointStamped
+        spy = Spy(n)
+        for k in range(3):
+            n._on_platform(odometry(T0 + k * DT, (0.0, 0.0, 0.0)))
+            msg = PointStamped()
+            msg.header.frame_id = "world"
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(T0 + k * DT, S)
+            msg.point.x, msg.point.z = 0.02, 0.9
+            n._on_com_point(msg)
+        assert n.monitor.faults["com_velocity_warmup"].count == 1
+        assert len(spy.sent["/mos_monitor/margin/min"]) == 2
+        assert spy.last("/mos_monitor/margin/forward").data == pytest.approx(0.18, abs=1e-12)
+    finally:
+        n.destroy_node()
+
+
+# -- the clock -------------------------------------------------------------------------------
+
+def test_backward_clock_jump_resets_the_monitor(ros_context, profiles_file):
+    n = make_node(profiles_file, use_sim_time=True)
+    try:
+        spy = Spy(n)
+        clock = n.get_clock()
+        clock.set_ros_time_override(Time(seconds=100.0, clock_type=clock.clock_type))
+        good(n, 100 * S)
+        n._on_trial_start(trigger(100 * S, "large_backward"))
+        clock.set_ros_time_override(Time(seconds=100.05, clock_type=clock.clock_type))
+        assert n.monitor.resets == 0  # forward: nothing
+        clock.set_ros_time_override(Time(seconds=100.0, clock_type=clock.clock_type))
+        assert n.monitor.resets == 0  # 50 ms back: below the threshold
+        clock.set_ros_time_override(Time(seconds=10.0, clock_type=clock.clock_type))
+        assert n.monitor.resets == 1
+        assert "clock jumped back by 90.000 s" in n.monitor.last_reset_reason
+        assert n.monitor.trial.start_ns is None
+        assert spy.last("/mos_monitor/step_predicted").data is False
+        # the looped bag's first samples are computed again, not rejected as going backwards
+        good(n, 10 * S)
+        assert len(spy.sent["/mos_monitor/margin/min"]) == 2
+    finally:
+        n.destroy_node()

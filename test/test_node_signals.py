@@ -1,0 +1,54 @@
+"""The node process: Ctrl-C and SIGTERM stop it within a second with exit code 0 and no
+traceback, on both executors; an invalid configuration ends it with exit code 2 and one line
+naming the parameter."""
+
+from __future__ import annotations
+
+import signal
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from ros_helpers import NodeProcess, write_params  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO_CONFIG = "config/mos_monitor.yaml"
+
+
+@pytest.mark.parametrize("executor", ["events", "single"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_stops_the_node_cleanly_within_a_second(tmp_path, repo, executor, sig):
+    proc = NodeProcess.module(tmp_path, ["--params-file", str(repo / REPO_CONFIG)],
+                              executor=executor)
+    try:
+        proc.wait_ready()
+        rc, elapsed = proc.stop(sig)
+        output = proc.output()
+    finally:
+        proc.close()
+    assert rc == 0, output
+    assert elapsed < 1.0, f"took {elapsed:.2f} s"
+    assert "Traceback" not in output and "Error" not in output, output
+
+
+@pytest.mark.parametrize("params, expected", [
+    ({"subject.mass": 5.0}, "parameter subject.mass: 5.0 is below the minimum 10.0"),
+    ({"subjct.height": 1.8}, "subjct.height: unknown parameter"),
+    ({"profile": "nope"}, "parameter profile: unknown profile 'nope'"),
+    ({"subject.height": 2}, "parameter subject.height: expected a floating-point number"),
+])
+def test_invalid_configuration_exits_2_with_one_line(tmp_path, params, expected):
+    path = write_params(tmp_path / "bad.yaml", params)
+    proc = NodeProcess.module(tmp_path, ["--params-file", str(path)])
+    try:
+        rc = proc.proc.wait(30)
+        output = proc.output()
+    finally:
+        proc.close()
+    assert rc == 2, output
+    lines = [line for line in output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("mos_monitor: invalid configuration:"), output
+    assert expected in lines[0]
+    assert "Traceback" not in output
