@@ -1,0 +1,129 @@
+"""`ros2 run mos_monitor mos_monitor` for real, without the ros2 CLI (not on PyPI).
+
+Builds the package with colcon into a temporary install tree, resolves the executable exactly as
+``ros2 run`` does (the package's prefix from the ament index under AMENT_PREFIX_PATH, then
+``<prefix>/lib/<package>/<executable>``), starts it with the installed params file and a remap,
+and talks to it over DDS: platform, trigger and CoM on the remapped ``/mocap/com`` in, margins
+out, compared with the same Monitor computed here.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+if importlib.util.find_spec("colcon_core") is None:
+    pytest.skip("colcon is not importable (pip install colcon-common-extensions "
+                "ros-jazzy-ament-package)", allow_module_level=True)
+rclpy = pytest.importorskip("rclpy")
+
+from nav_msgs.msg import Odometry  # noqa: E402
+from std_msgs.msg import Float64, Header  # noqa: E402
+
+from mos_monitor.monitor import Monitor  # noqa: E402
+from mos_monitor.settings import build_settings, load_params_file  # noqa: E402
+from ros_helpers import (  # noqa: E402,F401
+    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, ros_context, trigger,
+)
+
+S = 1_000_000_000
+DT = 10_000_000
+
+
+@pytest.fixture(scope="module")
+def install(tmp_path_factory) -> Path:
+    """``colcon build`` of the repository into a temporary build and install base."""
+    tmp = tmp_path_factory.mktemp("colcon")
+    colcon = Path(sys.prefix) / "bin" / "colcon"
+    cmd = ([str(colcon)] if colcon.exists() else [str(VENV_PYTHON), "-m", "colcon"])
+    cmd += ["--log-base", str(tmp / "log"), "build", "--base-paths", str(REPO),
+            "--build-base", str(tmp / "build"), "--install-base", str(tmp / "install")]
+    env = node_env(pythonpath="")
+    result = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return tmp / "install"
+
+
+def site_packages(install: Path) -> Path:
+    v = sys.version_info
+    return install / "mos_monitor" / "lib" / f"python{v.major}.{v.minor}" / "site-packages"
+
+
+def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch, tmp_path):
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+    # -- what `ros2 run mos_monitor mos_monitor` resolves
+    ament_prefix = os.pathsep.join([str(install / "mos_monitor"), sys.prefix])
+    monkeypatch.setenv("AMENT_PREFIX_PATH", ament_prefix)
+    prefix = Path(get_package_prefix("mos_monitor"))
+    assert prefix == install / "mos_monitor"
+    assert (prefix / "share/ament_index/resource_index/packages/mos_monitor").is_file()
+    exe = prefix / "lib" / "mos_monitor" / "mos_monitor"
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    assert exe.read_text().startswith(f"#!{sys.prefix}/bin/python")  # this venv's Python
+    share = Path(get_package_share_directory("mos_monitor"))
+    params = share / "config" / "mos_monitor.yaml"
+    assert params.is_file()
+
+    env = node_env({"AMENT_PREFIX_PATH": ament_prefix}, pythonpath=str(site_packages(install)))
+    proc = NodeProcess([str(exe), "--ros-args", "--params-file", str(params),
+                        "-r", "com:=/mocap/com"], tmp_path / "node", env)
+    ros = TestRos("ros2_run_driver")
+    try:
+        com = ros.publisher(Odometry, "/mocap/com")
+        platform = ros.publisher(Odometry, "/platform")
+        start = ros.publisher(Header, "/trial_start")
+        margin = ros.collect(Float64, "/mos_monitor/margin/min")
+        proc.wait_ready()
+        ros.wait_matched([com, platform, start], [margin])
+
+        # the same computation here, configured from the installed params file
+        twin = Monitor(build_settings(load_params_file(params)))
+        t0 = 200 * S
+
+        def sample(stamp: int) -> float:
+            pos = (1.0, 2.0, 0.0)
+            com_pos = (1.05, 2.0, 0.9)
+            n = len(margin)
+            platform.publish(odometry(stamp, pos))
+            ros.spin_for(0.008)
+            com.publish(odometry(stamp, com_pos))
+            twin.on_platform(stamp, "world", pos, (0.0, 0.0, 0.0))
+            expected = twin.on_com(stamp, "world", com_pos, (0.0, 0.0, 0.0))
+            ros.spin_until(lambda: len(margin) > n, 15.0, "a margin from the installed node")
+            return margin.last.data, expected.primary_margins.min
+
+        # warm up with static samples (best effort: the first ones may precede matching)
+        for k in range(50):
+            stamp = t0 - 2 * S + k * DT
+            platform.publish(odometry(stamp, (1.0, 2.0, 0.0)))
+            ros.spin_for(0.008)
+            com.publish(odometry(stamp, (1.05, 2.0, 0.9)))
+            ros.spin_for(0.03)
+            if len(margin):
+                break
+        assert len(margin), proc.output()
+        twin.on_platform(stamp, "world", (1.0, 2.0, 0.0), (0.0, 0.0, 0.0))
+        twin.on_com(stamp, "world", (1.05, 2.0, 0.9), (0.0, 0.0, 0.0))
+
+        start.publish(trigger(t0, "sim_i"))
+        ros.spin_for(0.5)
+        twin.on_trial_start(t0, "sim_i")
+        for k in range(30):
+            got, expected = sample(t0 + k * DT)
+            assert got == pytest.approx(expected, abs=1e-12)
+        assert expected != pytest.approx(0.11, abs=1e-3)  # Δ(t) ≠ 0: the trigger was taken
+    finally:
+        ros.close()
+        rc, elapsed = proc.stop()
+        output = proc.output()
+        proc.close()
+    assert rc == 0 and elapsed < 1.0, output
+    assert "Traceback" not in output
