@@ -1,0 +1,185 @@
+"""``play``: publish a bag's messages onto the ROS graph in real time.
+
+For exercising the live node without a lab::
+
+    ros2 run mos_monitor play bags/large_backward --clock
+    ros2 run mos_monitor play trial.mcap --rate 0.5 --start-offset 1.5 --topics /com /platform \\
+        --ros-args -r /com:=/mocap/com
+
+The messages are published exactly as recorded (the raw CDR bytes, so header stamps are the
+original ones) at their log times, scaled by ``--rate``. ``--clock`` also publishes
+``/clock`` (rosgraph_msgs/Clock) with each message's log time, for nodes started with
+``use_sim_time:=true``; with ``--loop`` the clock then jumps back at every repetition, which
+the node treats as a new session (it resets its filters and trial state).
+
+Topic remaps use the ROS syntax after ``--ros-args`` and are applied by rcl itself.
+Exit codes: 0 done (or stopped with Ctrl-C / SIGTERM), 2 usage error, 3 the bag was damaged
+and only what could be salvaged was played, 4 the bag or a topic cannot be used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+import time
+from typing import Optional
+
+from .bagread import BagError, open_bag
+
+EXIT_OK, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE = 0, 2, 3, 4
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="play", description="Publish a rosbag2 bag (directory or .mcap) in real time.",
+        epilog="ROS arguments (e.g. --ros-args -r /com:=/mocap/com) are passed to rcl.")
+    p.add_argument("bag", help="rosbag2 bag directory or .mcap file")
+    p.add_argument("--rate", type=float, default=1.0,
+                   help="playback speed factor (default 1.0 = real time; 0.5 = half speed)")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                   help="skip the first S seconds of the bag")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC",
+                   help="play only these topics (default: all)")
+    p.add_argument("--clock", action="store_true",
+                   help="publish /clock with each message's log time (for use_sim_time)")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until stopped")
+    p.add_argument("--best-effort", action="store_true",
+                   help="publish with best-effort QoS (default reliable, which reaches both "
+                        "reliable and best-effort subscribers)")
+    p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
+                   help="before playing, wait up to S seconds until every topic has a "
+                        "subscriber")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    return p
+
+
+def message_class(msgtype: str):
+    """``nav_msgs/msg/Odometry`` → the rclpy message class; ImportError if not installed."""
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class _Stop:
+    """Set by SIGINT/SIGTERM; the play loop checks it between messages."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum, frame) -> None:  # signal handler
+        self.requested = True
+
+    def sleep_until(self, deadline: float) -> bool:
+        """Sleep until ``deadline`` (perf_counter seconds); False if a stop was requested."""
+        while not self.requested:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                return True
+            time.sleep(min(remaining, 0.05))
+        return False
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Entry point of ``play``; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_start = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    own, ros_args = argv[:ros_start], argv[ros_start:]
+    args = _parser().parse_args(own)
+    if not args.rate > 0.0:
+        print("play: --rate must be > 0", file=sys.stderr)
+        return EXIT_USAGE
+    if args.start_offset < 0.0:
+        print("play: --start-offset must be >= 0", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        bag = open_bag(args.bag)
+    except BagError as exc:
+        print(f"play: {exc}", file=sys.stderr)
+        return EXIT_UNUSABLE
+    with bag:
+        topics = list(args.topics) if args.topics else sorted(bag.topics)
+        missing = [t for t in topics if t not in bag.topics]
+        if missing:
+            print(f"play: {args.bag} has no topic {missing[0]}; it has: "
+                  f"{', '.join(sorted(bag.topics))}", file=sys.stderr)
+            return EXIT_UNUSABLE
+        classes = {}
+        for topic in topics:
+            msgtype = bag.topics[topic].msgtype
+            try:
+                classes[topic] = message_class(msgtype)
+            except (ImportError, AttributeError, ValueError):
+                print(f"play: cannot publish {topic}: message type {msgtype!r} is not installed; "
+                      "leave the topic out with --topics", file=sys.stderr)
+                return EXIT_UNUSABLE
+        return _play(args, ros_args, bag, topics, classes)
+
+
+def _play(args, ros_args: list[str], bag, topics: list[str], classes: dict) -> int:
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=["play", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    stop = _Stop()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    node = rclpy.create_node("mos_play")
+    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
+    try:
+        qos = QoSProfile(
+            depth=1000, history=HistoryPolicy.KEEP_LAST,
+            reliability=ReliabilityPolicy.BEST_EFFORT if args.best_effort
+            else ReliabilityPolicy.RELIABLE)
+        pubs = {t: node.create_publisher(classes[t], t, qos) for t in topics}
+        clock_pub = clock_msg = None
+        if args.clock:
+            from rosgraph_msgs.msg import Clock
+            clock_pub = node.create_publisher(Clock, "/clock", qos)
+            clock_msg = Clock()
+        if args.wait_for_subscribers > 0.0:
+            deadline = time.perf_counter() + args.wait_for_subscribers
+            while not stop.requested and time.perf_counter() < deadline and any(
+                    p.get_subscription_count() == 0 for p in pubs.values()):
+                time.sleep(0.02)
+            lonely = [p.topic_name for p in pubs.values() if p.get_subscription_count() == 0]
+            if lonely:
+                say(f"play: no subscriber yet on {', '.join(lonely)}; playing anyway")
+        sent = 0
+        repetition = 0
+        while not stop.requested:
+            repetition += 1
+            t0_bag: Optional[int] = None
+            t0_wall = 0.0
+            # every topic is read so that time zero (and --start-offset) is the bag's start,
+            # whichever topics are played
+            for topic, _msgtype, log_ns, raw in bag.messages():
+                if t0_bag is None:
+                    t0_bag = log_ns + int(round(args.start_offset * 1e9))
+                    t0_wall = time.perf_counter()
+                if log_ns < t0_bag or topic not in pubs:
+                    continue
+                if not stop.sleep_until(t0_wall + (log_ns - t0_bag) * 1e-9 / args.rate):
+                    break
+                if clock_pub is not None:
+                    clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(log_ns, 1_000_000_000)
+                    clock_pub.publish(clock_msg)
+                pubs[topic].publish(raw)
+                sent += 1
+            if not args.loop or sent == 0:
+                break
+        say(f"play: published {sent} messages in {repetition} pass(es)")
+        report = bag.report
+        if not report.complete:
+            print("play: the bag is damaged; played what could be read:\n" + report.summary(),
+                  file=sys.stderr)
+            return EXIT_SALVAGED
+        return EXIT_OK
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
