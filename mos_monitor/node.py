@@ -28,8 +28,8 @@ exit code 2 and one line naming the parameter.
 from __future__ import annotations
 
 import functools
-import math
 import signal
+import struct
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
@@ -52,6 +52,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data,
 )
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool, Float64, Header
 
@@ -133,6 +134,44 @@ def params_files(args: Sequence[str]) -> list[str]:
 
 def _stamp_ns(stamp: TimeMsg) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# -- the Odometry inputs, read without building the message -----------------------------------
+#
+# Deserializing a nav_msgs/Odometry into a Python message costs ~45-57 µs (its two 36-double
+# covariance arrays); the node needs 8 numbers and a string from it, twice per sample (CoM and
+# platform). The subscriptions are raw and read those fields straight from the CDR bytes.
+# Only plain little-endian CDR (encapsulation 0x0001, what rmw_fastrtps sends on x86/ARM) is
+# read this way; any other encoding goes through rclpy's deserialize_message.
+
+_CDR_LE = b"\x00\x01"
+_HEAD = struct.Struct("<iII")     # stamp.sec, stamp.nanosec, frame_id length
+_U32 = struct.Struct("<I")
+_VEC3 = struct.Struct("<3d")
+#: From pose.pose.position to twist.twist.linear: position, orientation, 6x6 covariance.
+_TWIST_FROM_POSITION = 8 * (3 + 4 + 36)
+
+
+def parse_odometry(data: bytes) -> tuple[int, int, str, tuple, tuple]:
+    """(stamp sec, stamp nanosec, header.frame_id, pose.pose.position,
+    twist.twist.linear) of a serialized nav_msgs/Odometry."""
+    if data[:2] == _CDR_LE:
+        try:
+            sec, nanosec, n = _HEAD.unpack_from(data, 4)
+            r = 12 + n                              # offsets r are relative to the CDR body
+            frame = data[16:15 + n].decode() if n else ""
+            r = (r + 3) & ~3
+            (m,) = _U32.unpack_from(data, 4 + r)     # child_frame_id, not needed
+            r = (r + 4 + m + 7) & ~7
+            position = _VEC3.unpack_from(data, 4 + r)
+            velocity = _VEC3.unpack_from(data, 4 + r + _TWIST_FROM_POSITION)
+            return sec, nanosec, frame, position, velocity
+        except (struct.error, UnicodeDecodeError):
+            pass  # not what it claims to be: let rclpy try (and raise)
+    msg = deserialize_message(data, Odometry)
+    p, v = msg.pose.pose.position, msg.twist.twist.linear
+    return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+            (p.x, p.y, p.z), (v.x, v.y, v.z))
 
 
 # -- the node ---------------------------------------------------------------------------------
@@ -251,8 +290,8 @@ class MonitorNode(Node):
         if self.settings["com.msg_type"] == "point":
             self.create_subscription(PointStamped, "com", self._on_com_point, in_qos)
         else:
-            self.create_subscription(Odometry, "com", self._on_com_odometry, in_qos)
-        self.create_subscription(Odometry, "platform", self._on_platform, in_qos)
+            self.create_subscription(Odometry, "com", self._on_com_odometry, in_qos, raw=True)
+        self.create_subscription(Odometry, "platform", self._on_platform, in_qos, raw=True)
         self.create_subscription(Header, "trial_start", self._on_trial_start, event_qos)
         self.create_subscription(PolygonStamped, "bos_markers", self._on_bos_markers, event_qos)
 
@@ -347,14 +386,12 @@ class MonitorNode(Node):
     # -- inputs ------------------------------------------------------------------------------
 
     @_guarded
-    def _on_com_odometry(self, msg: Odometry) -> None:
-        header = msg.header
-        p = msg.pose.pose.position
-        v = msg.twist.twist.linear
-        sample = self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id,
-                                     (p.x, p.y, p.z), (v.x, v.y, v.z))
+    def _on_com_odometry(self, data: bytes) -> None:
+        """A serialized nav_msgs/Odometry on ``com``."""
+        sec, nanosec, frame, position, velocity = parse_odometry(data)
+        sample = self.monitor.on_com(sec * 1_000_000_000 + nanosec, frame, position, velocity)
         if sample is not None:
-            self._publish(sample, header.stamp)
+            self._publish(sample, sec, nanosec)
 
     @_guarded
     def _on_com_point(self, msg: PointStamped) -> None:
@@ -362,15 +399,13 @@ class MonitorNode(Node):
         p = msg.point
         sample = self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id, (p.x, p.y, p.z))
         if sample is not None:
-            self._publish(sample, header.stamp)
+            self._publish(sample, header.stamp.sec, header.stamp.nanosec)
 
     @_guarded
-    def _on_platform(self, msg: Odometry) -> None:
-        header = msg.header
-        p = msg.pose.pose.position
-        v = msg.twist.twist.linear
-        self.monitor.on_platform(_stamp_ns(header.stamp), header.frame_id,
-                                 (p.x, p.y, p.z), (v.x, v.y, v.z))
+    def _on_platform(self, data: bytes) -> None:
+        """A serialized nav_msgs/Odometry on ``platform``."""
+        sec, nanosec, frame, position, velocity = parse_odometry(data)
+        self.monitor.on_platform(sec * 1_000_000_000 + nanosec, frame, position, velocity)
 
     @_guarded
     def _on_trial_start(self, msg: Header) -> None:
@@ -401,7 +436,7 @@ class MonitorNode(Node):
 
     # -- outputs -----------------------------------------------------------------------------
 
-    def _publish(self, sample: MonitorSample, stamp: TimeMsg) -> None:
+    def _publish(self, sample: MonitorSample, sec: int, nanosec: int) -> None:
         margins = sample.margins
         primary = self._primary
         pm = margins[primary]
@@ -412,7 +447,9 @@ class MonitorNode(Node):
         axes = pm.axes
         sag, front = self._sag, self._front
         xmsg = self._xcom_msg
-        xmsg.header.stamp = stamp
+        xstamp = xmsg.header.stamp
+        xstamp.sec = sec
+        xstamp.nanosec = nanosec
         point = xmsg.point
         point.x = axes[sag].xcom if sag is not None else 0.0
         point.y = axes[front].xcom if front is not None else 0.0
@@ -433,7 +470,7 @@ class MonitorNode(Node):
         pts[2].x, pts[2].y = bwd, right
         pts[3].x, pts[3].y = bwd, left
         bmsg = self._bos_msg
-        bmsg.header.stamp = stamp
+        bmsg.header.stamp = xstamp
         self._bos_pub.publish(bmsg)
 
         for out, m, s in zip(self._model_outs, margins, sample.step):

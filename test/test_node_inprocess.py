@@ -20,15 +20,24 @@ from rclpy.time import Time  # noqa: E402
 from mos_monitor import diagnostics as diag  # noqa: E402
 from mos_monitor.model import MODELS, ConfigurationError  # noqa: E402
 from mos_monitor.monitor import FAULTS, Monitor  # noqa: E402
-from mos_monitor.node import MonitorNode, params_files, pop_executor_option  # noqa: E402
+from mos_monitor.node import (  # noqa: E402
+    MonitorNode, params_files, parse_odometry, pop_executor_option,
+)
 from mos_monitor.settings import PARAMETERS, build_settings  # noqa: E402
-from ros_helpers import odometry, ros_context, trigger, write_params  # noqa: E402,F401
+from rclpy.serialization import serialize_message  # noqa: E402
+from ros_helpers import ros_context, trigger, write_params  # noqa: E402,F401
+from ros_helpers import odometry as odometry_msg  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 S = 1_000_000_000
 T0 = 1000 * S
 DT = 10_000_000
+
+
+def odometry(*args, **kwargs) -> bytes:
+    """What the node's raw Odometry subscriptions receive."""
+    return serialize_message(odometry_msg(*args, **kwargs))
 
 
 class Spy:
@@ -177,6 +186,58 @@ def test_command_line_helpers():
 
 
 # -- samples ---------------------------------------------------------------------------------
+
+def _check_parse(frame: str, child: str, values) -> None:
+    from nav_msgs.msg import Odometry
+    msg = Odometry()
+    msg.header.frame_id, msg.child_frame_id = frame, child
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(values[0] * 1e3), 999_999_999
+    p, v = msg.pose.pose.position, msg.twist.twist.linear
+    p.x, p.y, p.z, v.x, v.y, v.z = values[:6]
+    msg.pose.pose.orientation.w = values[6]
+    msg.twist.twist.angular.x = values[7]
+    msg.pose.covariance[35] = msg.twist.covariance[0] = values[8]
+    sec, nanosec, got_frame, pos, vel = parse_odometry(serialize_message(msg))
+    assert (sec, nanosec, got_frame) == (msg.header.stamp.sec, 999_999_999, frame)
+    assert pos == (p.x, p.y, p.z) and vel == (v.x, v.y, v.z)
+
+
+def test_raw_odometry_reading_matches_rclpy():
+    hyp = pytest.importorskip("hypothesis")
+    st = hyp.strategies
+    finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+    @hyp.settings(max_examples=300, deadline=None)
+    @hyp.given(st.text(max_size=40), st.text(max_size=40), st.lists(finite, min_size=9,
+                                                                     max_size=9))
+    def check(frame, child, values):
+        values[0] = min(abs(values[0]), 1e6)
+        if "\x00" in frame or "\x00" in child:
+            return
+        _check_parse(frame, child, values)
+
+    check()
+    for n in range(0, 10):  # every alignment of both strings
+        for m in range(0, 10):
+            _check_parse("f" * n, "c" * m, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+
+
+def test_raw_odometry_nan_and_other_encodings():
+    data = bytearray(odometry(T0, (math.nan, 1.0, 2.0), (0.0, math.inf, 0.0)))
+    _, _, frame, pos, vel = parse_odometry(bytes(data))
+    assert frame == "world" and math.isnan(pos[0]) and math.isinf(vel[1])
+    data[1] = 0x07  # an encapsulation this reader does not take: rclpy reads it instead
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    try:
+        msg = deserialize_message(bytes(data), Odometry)
+    except Exception:  # noqa: BLE001
+        with pytest.raises(Exception):
+            parse_odometry(bytes(data))
+    else:
+        p = msg.pose.pose.position
+        assert parse_odometry(bytes(data))[3][1:] == (p.y, p.z)
+
 
 def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, profiles_file):
     spy = Spy(node)

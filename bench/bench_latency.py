@@ -1,0 +1,279 @@
+"""End-to-end latency of the live node, against a trivial echo node as the baseline.
+
+Run:  /work/.venv/bin/python bench/bench_latency.py [--duration 60] [--rates 100 1000]
+                                                    [--executor events|single] [--slice 5] [--json out.json]
+
+What is measured: the time from publishing a CoM sample (nav_msgs/Odometry on ``/com``) to
+receiving the ``/mos_monitor/margin/min`` it produces, both in this process (publisher in the
+main thread, receiver spun by a SingleThreadedExecutor in a second thread, times from
+``time.perf_counter_ns``). The node runs in its own process, started as a user starts it
+(``python -m mos_monitor.node --ros-args --params-file config/mos_monitor.yaml``: primary nsh,
+compare_models true, sagittal axis, 18 topics published per sample). Every CoM sample is preceded
+by a platform sample of the same stamp, as from a real mocap pipeline, so the node does all its
+per-sample work (platform interpolation, three models, debounce, trial bookkeeping).
+
+Matching: the CoM sits at rest near the heel, ``x = -0.05 + seq * 1e-8`` m in the platform
+frame, so the backward margin is ``0.01 + seq * 1e-8`` m and ``seq`` is decoded from the received
+value (no trial is armed, so Δ = 0). A sample whose margin never arrives (1 s drain after the
+run) is a drop.
+
+The baseline is ``bench/echo_node.py`` (same executor, same spin loop, same QoS; one Float64 per
+CoM message, nothing computed), started at the same time under its own names (``/echo/com``,
+``/echo/platform`` → ``/mos_monitor_echo/margin/min``). The measured time alternates between the
+two in slices (``--slice``, 5 s) until each has had ``--duration`` seconds, so that load from
+other processes on the machine falls on both alike; the idle one receives nothing. Reported per
+target and rate: p50/p99/max latency (ms) and drops; then the node/echo p99 ratio against the
+1.1x target and the drops at 1 kHz.
+Exit code 0 whatever the figures (they depend on the machine; this is not a test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PYTHON = Path(sys.prefix) / "bin" / "python"
+STEP = 1e-8          # m of CoM position per sequence number
+BASE_X = -0.05       # m, CoM in the platform frame (heel at -0.06 m)
+BASE_MARGIN = 0.01   # m, backward margin at seq 0
+
+
+@dataclass
+class Result:
+    target: str
+    executor: str
+    rate_hz: float
+    duration_s: float
+    sent: int
+    received: int
+    drops: int
+    p50_ms: float
+    p99_ms: float
+    max_ms: float
+    mean_ms: float
+
+
+def _percentile(sorted_values: list[float], q: float) -> float:
+    if not sorted_values:
+        return float("nan")
+    k = min(len(sorted_values) - 1, max(0, int(round(q * (len(sorted_values) - 1)))))
+    return sorted_values[k]
+
+
+class Target:
+    """One node process under test, with its own input topics and output subscription."""
+
+    def __init__(self, name: str, executor: str, workdir: Path, rate: float, duration: float,
+                 ros_node) -> None:
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64
+
+        self.name = name
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            p for p in (str(REPO), env.get("PYTHONPATH", "")) if p)
+        env["PYTHONUNBUFFERED"] = "1"
+        if name == "node":
+            cmd = [str(PYTHON), "-m", "mos_monitor.node", "--executor", executor, "--ros-args",
+                   "--params-file", str(REPO / "config" / "mos_monitor.yaml")]
+            prefix, out = "", "/mos_monitor/margin/min"
+        else:  # same code path, own names so that both can be up at once
+            cmd = [str(PYTHON), str(REPO / "bench" / "echo_node.py"), "--executor", executor,
+                   "--ros-args", "-r", "__node:=mos_monitor_echo", "-r", "com:=/echo/com",
+                   "-r", "platform:=/echo/platform"]
+            prefix, out = "/echo", "/mos_monitor_echo/margin/min"
+        self._log = open(workdir / f"{name}_{int(rate)}.log", "wb")
+        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL)
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.com_pub = ros_node.create_publisher(Odometry, f"{prefix}/com", qos)
+        self.plat_pub = ros_node.create_publisher(Odometry, f"{prefix}/platform", qos)
+        n_max = int(rate * (duration + 20)) + 10
+        self.n_max = n_max
+        self.sent_ns = [0] * n_max
+        self.recv_ns = [0] * n_max
+        self.measured: list[int] = []
+        self.sub = ros_node.create_subscription(
+            Float64, out, self._on_margin,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.com, self.plat = Odometry(), Odometry()
+        self.com.header.frame_id = self.plat.header.frame_id = "world"
+        self.com.pose.pose.orientation.w = self.plat.pose.pose.orientation.w = 1.0
+        self.com.pose.pose.position.z = 0.9
+        self.base_stamp = time.time_ns()
+        self.period_ns = int(round(1e9 / rate))
+        self.seq = 0
+
+    def _on_margin(self, msg) -> None:
+        t = time.perf_counter_ns()
+        seq = int(round((msg.data - BASE_MARGIN) / STEP))
+        if 0 <= seq < self.n_max and self.recv_ns[seq] == 0:
+            self.recv_ns[seq] = t
+
+    def ready(self) -> bool:
+        if self.proc.poll() is not None:
+            raise RuntimeError(f"{self.name} exited; see its log")
+        return (self.com_pub.get_subscription_count() > 0
+                and self.plat_pub.get_subscription_count() > 0
+                and self.sub.get_publisher_count() > 0)
+
+    def send(self, measured: bool) -> None:
+        seq = self.seq
+        self.seq += 1
+        stamp = self.base_stamp + seq * self.period_ns
+        sec, nsec = divmod(stamp, 1_000_000_000)
+        com, plat = self.com, self.plat
+        plat.header.stamp.sec = com.header.stamp.sec = sec
+        plat.header.stamp.nanosec = com.header.stamp.nanosec = nsec
+        self.plat_pub.publish(plat)
+        com.pose.pose.position.x = BASE_X + seq * STEP
+        self.sent_ns[seq] = time.perf_counter_ns()
+        self.com_pub.publish(com)
+        if measured:
+            self.measured.append(seq)
+
+    def stop(self) -> None:
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._log.close()
+
+    def result(self, executor: str, rate: float, duration: float) -> Result:
+        lat = sorted((self.recv_ns[k] - self.sent_ns[k]) * 1e-6 for k in self.measured
+                     if self.recv_ns[k])
+        sent = len(self.measured)
+        return Result(self.name, executor, rate, duration, sent, len(lat), sent - len(lat),
+                      _percentile(lat, 0.50), _percentile(lat, 0.99),
+                      lat[-1] if lat else float("nan"),
+                      sum(lat) / len(lat) if lat else float("nan"))
+
+
+def paced(target: Target, rate: float, seconds: float, measured: bool) -> None:
+    """Send samples to ``target`` at ``rate`` for ``seconds`` (no bursts after a late wake-up:
+    the schedule is kept, late samples go out at once)."""
+    n = int(round(rate * seconds))
+    next_t = time.perf_counter()
+    for _ in range(n):
+        target.send(measured)
+        next_t += 1.0 / rate
+        delay = next_t - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+
+
+def run_rate(rate: float, duration: float, slice_s: float, executor: str, names: list[str],
+             workdir: Path) -> list[Result]:
+    """Both targets up at once, idle in turn: the measured slices alternate between them, so
+    that load from elsewhere on the machine falls on both alike."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    ros_node = Node(f"bench_latency_{int(rate)}")
+    targets = [Target(n, executor, workdir, rate, duration, ros_node) for n in names]
+    ex = SingleThreadedExecutor()
+    ex.add_node(ros_node)
+    spinner = threading.Thread(target=ex.spin, daemon=True)
+    spinner.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not all(t.ready() for t in targets):
+            if time.monotonic() > deadline:
+                raise RuntimeError("targets did not come up")
+            time.sleep(0.05)
+        for t in targets:  # warm-up, not measured: at least 1 s and until margins come back
+            paced(t, rate, 1.0, measured=False)
+            deadline = time.monotonic() + 10
+            while not any(t.recv_ns[:t.seq]):
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"{t.name}: no margin during warm-up")
+                paced(t, rate, 0.1, measured=False)
+        done = 0.0
+        while done < duration - 1e-9:
+            chunk = min(slice_s, duration - done)
+            for t in targets:
+                paced(t, rate, chunk, measured=True)
+                time.sleep(0.2)  # let the target drain before the other one runs
+            done += chunk
+        time.sleep(1.0)  # drain
+    finally:
+        ex.shutdown()
+        spinner.join(5)
+        for t in targets:
+            t.stop()
+        ros_node.destroy_node()
+    return [t.result(executor, rate, duration) for t in targets]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds per run (60)")
+    parser.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0],
+                        help="CoM rates, Hz (100 1000)")
+    parser.add_argument("--executor", choices=("single", "events"), default="events",
+                        help="executor of the node and of the echo node (events, the node's default)")
+    parser.add_argument("--targets", nargs="+", choices=("node", "echo"),
+                        default=["node", "echo"])
+    parser.add_argument("--slice", type=float, default=5.0,
+                        help="seconds per measured slice; slices alternate node/echo (5)")
+    parser.add_argument("--json", type=Path, help="also write the results here")
+    args = parser.parse_args(argv)
+
+    # Own DDS domain unless told otherwise: other ROS processes must not join the benchmark.
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(120, 200)))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    import rclpy
+    rclpy.init(args=[sys.argv[0]])
+    workdir = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_latency_{os.getpid()}"
+    workdir.mkdir(parents=True, exist_ok=True)
+    results: list[Result] = []
+    try:
+        for rate in args.rates:
+            print(f"running {' and '.join(args.targets)} at {rate:g} Hz, {args.duration:g} s "
+                  f"each in alternating {args.slice:g} s slices ({args.executor} executor) ...",
+                  flush=True)
+            for r in run_rate(rate, args.duration, args.slice, args.executor, args.targets,
+                              workdir):
+                results.append(r)
+                print(f"  {r.target:4s} {r.rate_hz:6g} Hz: p50 {r.p50_ms:.3f} ms  p99 "
+                      f"{r.p99_ms:.3f} ms  max {r.max_ms:.3f} ms  drops {r.drops}/{r.sent}",
+                      flush=True)
+    finally:
+        rclpy.try_shutdown()
+
+    print()
+    print(f"{'target':6s} {'rate':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} "
+          f"{'drops':>12s}")
+    for r in results:
+        print(f"{r.target:6s} {r.rate_hz:7g} {r.p50_ms:8.3f} {r.p99_ms:8.3f} {r.max_ms:8.3f} "
+              f"{r.drops:6d}/{r.sent:<6d}")
+    by = {(r.target, r.rate_hz): r for r in results}
+    for rate in args.rates:
+        node, echo = by.get(("node", rate)), by.get(("echo", rate))
+        if node and echo and echo.p99_ms > 0:
+            ratio = node.p99_ms / echo.p99_ms
+            print(f"{rate:g} Hz: p99 node/echo = {ratio:.2f} (target <= 1.10: "
+                  f"{'PASS' if ratio <= 1.10 else 'FAIL'})")
+        if node and rate >= 1000:
+            print(f"{rate:g} Hz: node drops {node.drops}/{node.sent} "
+                  f"({100.0 * node.drops / max(node.sent, 1):.3f} %)")
+    if args.json:
+        args.json.write_text(json.dumps([asdict(r) for r in results], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""Baseline for bench_latency.py: the cheapest node with mos_monitor's interface.
+
+Run:  python bench/echo_node.py [--executor single|events] [--ros-args ...]
+
+Same executor and spin loop as mos_monitor (``mos_monitor.node.spin_until_stopped``), same QoS
+(sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
+topic names (``~/margin/min``; the benchmark remaps the node name and inputs so that it can run
+beside the real node). Per CoM message it
+publishes one Float64: ``pose.position.x - platform x + 0.06`` (what mos_monitor's backward
+margin is for a CoM at rest with the default bounds), so the benchmark decodes both the same
+way. It keeps the latest platform message like the real node does, but computes nothing else.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import rclpy  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from mos_monitor.node import StopFlag, pop_executor_option, spin_until_stopped  # noqa: E402
+
+BACKWARD_BOUND = -0.06
+
+
+class EchoNode(Node):
+    def __init__(self) -> None:
+        super().__init__("mos_monitor")
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub = self.create_publisher(Float64, "~/margin/min", qos)
+        self._msg = Float64()
+        self._platform_x = 0.0
+        self.create_subscription(Odometry, "com", self._on_com, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "platform", self._on_platform, qos_profile_sensor_data)
+        self.get_logger().info("ready: echo")
+
+    def _on_platform(self, msg: Odometry) -> None:
+        self._platform_x = msg.pose.pose.position.x
+
+    def _on_com(self, msg: Odometry) -> None:
+        self._msg.data = msg.pose.pose.position.x - self._platform_x - BACKWARD_BOUND
+        self._pub.publish(self._msg)
+
+
+def main() -> int:
+    kind, args = pop_executor_option(sys.argv)
+    stop = StopFlag().install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = EchoNode()
+    try:
+        spin_until_stopped(node, stop, kind)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
