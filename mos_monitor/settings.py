@@ -63,7 +63,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "'sh' (with foot-ground shear, Eq. 16/18) or 'hof' (static BoS, Hof et al. 2005)",
               read_only=False, choices=MODELS),
     ParamSpec("compare_models", True,
-              "also publish the other two models under ~/hof, ~/nsh, ~/sh"),
+              "also publish every model, the primary too, under ~/hof, ~/nsh and ~/sh"),
     ParamSpec("subject.height", 1.75,
               "body height of the subject, m (Winter's defaults scale with it)",
               minimum=0.5, maximum=2.5),
