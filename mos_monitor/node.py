@@ -76,9 +76,8 @@ DEFAULT_EXECUTOR = "events"
 EXIT_CONFIG = 2
 
 _BOS_PARAMS = ("bos.forward", "bos.backward", "bos.left", "bos.right")
-_TYPE_WORDS = {bool: "true or false", int: "a whole number", float:
-               "a floating-point number (write 2.0, not 2)", str: "a string",
-               list: "a list of strings"}
+_TYPE_WORDS = {bool: "true or false", int: "a whole number", float: "a floating-point number",
+               str: "a string", list: "a list of strings"}
 
 
 # -- parameters -------------------------------------------------------------------------------
@@ -339,8 +338,13 @@ class MonitorNode(Node):
             param = self.declare_parameter(spec.name, default, descriptor)
         except InvalidParameterTypeException:
             given = self._override(spec.name)
+            hint = ""
+            if spec.kind is float and isinstance(given, int) and not isinstance(given, bool):
+                hint = f" (write {given}.0: rcl reads {given} as an integer)"
+            elif spec.kind is str and isinstance(given, bool):
+                hint = " (rcl reads a bare y, n, yes, no, on, off as a boolean: quote it)"
             raise ConfigurationError(
-                spec.name, f"expected {_TYPE_WORDS[spec.kind]}, got {given!r}") from None
+                spec.name, f"expected {_TYPE_WORDS[spec.kind]}, got {given!r}{hint}") from None
         except (InvalidParameterValueException, ParameterException) as exc:
             given = self._override(spec.name)
             check_value(spec.name, given)  # raises the table's own message
