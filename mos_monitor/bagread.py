@@ -42,7 +42,9 @@ no readable data at all), always with a message naming the file and what is wron
 
 from __future__ import annotations
 
+import collections
 import heapq
+import operator
 import os
 import re
 import struct
@@ -353,6 +355,16 @@ class _McapFile:
         return _McapSummary(schemas, channels, chunks, counts), ""
 
 
+def _overlapping(chunks: list) -> bool:
+    """True if some chunk (sorted by start time) starts before an earlier one ends."""
+    latest = -1
+    for ref in chunks:
+        if ref.start < latest:
+            return True
+        latest = max(latest, ref.end)
+    return False
+
+
 class _ChunkReader:
     """Messages of one chunk record (a bytes object holding the whole record)."""
 
@@ -527,11 +539,33 @@ class Bag:
             yield from self._sqlite_messages(wanted)
             return
         for mf, summary in zip(self._mcaps, self._summaries):
-            if summary is not None:
-                source = self._indexed(mf, summary, wanted)
-            else:
-                source = self._scan_messages(mf, wanted)
-            yield from self._counted(source)
+            if summary is None:
+                yield from self._counted(self._scan_messages(mf, wanted))
+                continue
+            cmap = self._channel_map(summary.channels, summary.schemas, wanted)
+            if not cmap:
+                continue
+            chunks = sorted(summary.chunks, key=lambda c: (c.start, c.offset))
+            if _overlapping(chunks):
+                yield from self._counted(self._merged(mf, chunks, cmap))
+                continue
+            # the common case: chunks in time order, one at a time, counted per chunk
+            ids = set(cmap)
+            counts = report.messages
+            cid_of = operator.itemgetter(2)
+            for ref in chunks:
+                block = self._read_chunk(mf, ref, ids)
+                if not block:
+                    continue
+                for cid, n in collections.Counter(map(cid_of, block)).items():
+                    counts[cmap[cid][0]] += n
+                if report.first_ns is None or block[0][0] < report.first_ns:
+                    report.first_ns = block[0][0]
+                if report.last_ns is None or block[-1][0] > report.last_ns:
+                    report.last_ns = block[-1][0]
+                for log_time, _, cid, data in block:
+                    topic, msgtype = cmap[cid]
+                    yield topic, msgtype, log_time, data
         if report.mode == "indexed":
             for topic, n in report.messages.items():
                 exp = report.expected.get(topic)
@@ -564,25 +598,10 @@ class Bag:
                 out[cid] = (topic, schemas.get(sid, ""))
         return out
 
-    def _indexed(self, mf: _McapFile, summary: _McapSummary,
-                 wanted: Optional[set]) -> Iterator[Message]:
-        cmap = self._channel_map(summary.channels, summary.schemas, wanted)
-        if not cmap:
-            return
-        chunks = sorted(summary.chunks, key=lambda c: (c.start, c.offset))
+    def _merged(self, mf: _McapFile, chunks: list, cmap: dict) -> Iterator[Message]:
+        """Chunks that overlap in time: a lazy k-way merge (a chunk is read only when the merge
+        reaches its start time)."""
         ids = set(cmap)
-        overlapping, latest = False, -1
-        for ref in chunks:
-            if ref.start < latest:
-                overlapping = True
-                break
-            latest = max(latest, ref.end)
-        if not overlapping:
-            for ref in chunks:
-                for log_time, _, cid, data in self._read_chunk(mf, ref, ids):
-                    topic, msgtype = cmap[cid]
-                    yield topic, msgtype, log_time, data
-            return
 
         def lazy(ref: _ChunkRef):
             yield (ref.start, ref.offset, -1, 0, b"")      # sentinel: nothing read yet

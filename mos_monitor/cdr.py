@@ -61,6 +61,12 @@ _F64 = struct.Struct("<4sd")
 #: Offset of twist.twist.linear from pose.pose.position in an Odometry: position (3 float64),
 #: orientation (4), pose covariance (36); all float64 so no padding in between.
 _ODOM_TWIST_OFFSET = (3 + 4 + 36) * 8
+#: Bytes of an Odometry after its two strings: pose (7 float64), its covariance (36), twist
+#: (6), its covariance (36).
+_ODOM_SIZE_AFTER_NAMES = (7 + 36 + 6 + 36) * 8
+_HEAD_UNPACK = _HEAD.unpack_from
+_U32_UNPACK = _U32.unpack_from
+_3D_UNPACK = _3D.unpack_from
 
 
 class CdrError(ValueError):
@@ -139,20 +145,22 @@ def decode_header(raw: bytes) -> tuple[int, str]:
 def decode_odometry(raw: bytes) -> tuple[int, str, tuple, tuple]:
     """nav_msgs/msg/Odometry → (stamp_ns, frame_id, pose.pose.position, twist.twist.linear)."""
     try:
-        if _le(raw):
-            sec, nanosec, n = _HEAD.unpack_from(raw, 4)
-            frame = _frame(raw, n)
-            pos = (16 + n + 3) & ~3                      # child_frame_id length, 4-aligned
-            (m,) = _U32.unpack_from(raw, pos)
+        if raw[0] == 0 and raw[1] == 1:
+            sec, nanosec, n = _HEAD_UNPACK(raw, 4)
+            end = 15 + n                                 # index of frame_id's NUL
+            frame = _FRAMES.get(raw[16:end])
+            if frame is None or n == 0 or raw[end] != 0:
+                frame = _frame(raw, n)
+            pos = (end + 4) & ~3                         # child_frame_id length, 4-aligned
+            (m,) = _U32_UNPACK(raw, pos)
             if m == 0:
                 raise ValueError("child_frame_id length 0")
             pos += 4 + m
             pos += (4 - pos) & 7                         # 8-aligned relative to offset 4
-            position = _3D.unpack_from(raw, pos)
-            linear = _3D.unpack_from(raw, pos + _ODOM_TWIST_OFFSET)
-            if len(raw) < pos + _ODOM_TWIST_OFFSET + 48 + 288:
+            if len(raw) < pos + _ODOM_SIZE_AFTER_NAMES:
                 raise ValueError("message shorter than an Odometry")
-            return sec * 1_000_000_000 + nanosec, frame, position, linear
+            return (sec * 1_000_000_000 + nanosec, frame, _3D_UNPACK(raw, pos),
+                    _3D_UNPACK(raw, pos + _ODOM_TWIST_OFFSET))
     except (struct.error, ValueError, IndexError, UnicodeDecodeError):
         pass
     msg = _generic(raw, "nav_msgs/msg/Odometry")

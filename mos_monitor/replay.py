@@ -1,0 +1,1345 @@
+"""``replay``: run recorded trials through the live node's computation, offline.
+
+Synopsis::
+
+    replay BAG [BAG ...] [-o DIR] [--params-file FILE] [-r NAME:=TOPIC ...] [-p NAME:=VALUE ...]
+           [--profile NAME] [--force] [--jobs N] [--copy-inputs] [--no-figure] [--all-figures]
+           [--quiet] [--ros-args ... [--]]
+
+``BAG`` is a rosbag2 bag directory, a bare ``.mcap`` (or ``.db3``) file, or a directory that
+holds bags (all of them are replayed, in sorted order). Every message of the input topics goes,
+in log-time order, to one :class:`~mos_monitor.monitor.Monitor` — the object the live node
+drives from its callbacks — so the numbers are the node's numbers. See ``docs/replay.md`` for
+the outputs, the CSV columns and the exit codes; in short, per bag ``<stem>`` in ``DIR``:
+
+* ``<stem>_mos/`` — a rosbag2 MCAP bag with the node's output topics (log time = the CoM
+  sample's stamp), and the input topics too with ``--copy-inputs``;
+* ``<stem>.csv`` — one row per computed CoM sample, every model;
+* ``<stem>_summary.csv`` / ``<stem>_summary.txt`` — per trial, the paper's Table 4 layout;
+* ``<stem>.png`` — the first trial drawn like Fig. 2A (every trial with ``--all-figures``);
+
+and, for more than one bag, ``summary.csv`` / ``summary.txt`` over all of them.
+
+Exit codes: 0 ok; 2 usage or configuration error; 3 an input was damaged or cut off and was
+salvaged partially (outputs written for what was read); 4 an input is unusable (missing,
+empty, not a bag, a required topic missing or of the wrong type, no trigger, nothing
+computable); 5 an output exists (use ``--force``) or cannot be written; 1 an internal error
+(a bug: the traceback is printed); 130 interrupted. With several bags the highest code wins.
+
+Speed: the messages are read raw (:mod:`mos_monitor.bagread`), only the needed fields are
+decoded (:mod:`mos_monitor.cdr`), CSV rows are one ``%`` format each, and the output bag's
+messages are laid out in fixed-size records and packed chunk by chunk with numpy into the
+rosbags MCAP writer that :class:`~mos_monitor.bagwrite.BagWriter` opens (falling back to one
+``write_raw`` per message if that writer's internals ever change). Memory is bounded: nothing
+grows with the length of the bag except counters (see docs/replay.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import math
+import operator
+import os
+import secrets
+import struct
+import sys
+import time
+import traceback
+import zlib
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from . import cdr
+from .bagread import BagError, discover_bags, open_bag
+from .model import MODELS, ConfigurationError
+from .monitor import AXIS_DIRECTIONS, FAULTS, Monitor
+from .rosargs import RosArgs, RosArgsError, parse_ros_args
+from .settings import NODE_NAME, MonitorSettings, build_settings, load_params_file, package_config_dir
+from .summary import TrialResult, TrialTracker, format_table, write_csv
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_OUTPUT = 0, 1, 2, 3, 4, 5
+EXIT_INTERRUPTED = 130
+
+#: frame_id of ~/xcom and ~/bos (the node's BOS_FRAME; not imported to keep rclpy out).
+BOS_FRAME = "bos"
+#: Ground-truth step onsets written by the simulator (std_msgs/Header, stamp = foot-off).
+SIM_STEP_TOPIC = "/sim/step"
+#: Input types per role.
+ODOMETRY = "nav_msgs/msg/Odometry"
+HEADER = "std_msgs/msg/Header"
+POINT = "geometry_msgs/msg/PointStamped"
+POLYGON = "geometry_msgs/msg/PolygonStamped"
+#: CoM samples per output chunk (and per CSV write).
+BATCH = 2048
+#: Samples kept from before a trial's start, for its figure.
+RING = 2048
+
+_PROG = "replay"
+
+
+class UsageError(Exception):
+    """Bad command line or configuration (exit 2)."""
+
+
+class InputError(Exception):
+    """An input bag that cannot be used (exit 4)."""
+
+
+class OutputError(Exception):
+    """An output that exists or cannot be written (exit 5)."""
+
+
+# -- the output layout ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each number of a sample lives in the flat per-sample vector, and the CSV columns.
+
+    The vector, built per CoM sample by :meth:`build` (floats; flags as bools):
+
+    * per model (:data:`MODELS` order): per enabled axis ``plus, minus``; then ``min``,
+      ``step`` — exactly the CSV's mandated columns, in CSV order;
+    * the CoM position, then velocity, relative to the platform, per axis;
+    * the primary model's ``xcom, bos_upper, bos_lower`` per axis (for ~/xcom and ~/bos);
+    * with ``detail``: every model's ``xcom, bos_upper, bos_lower`` per axis.
+    """
+
+    axes: tuple[str, ...]
+    primary: int = 0
+    #: add each model's xcom and adjusted BoS bounds to the CSV (``--csv-detail``)
+    detail: bool = False
+
+    @property
+    def na(self) -> int:
+        return len(self.axes)
+
+    @property
+    def block(self) -> int:
+        return 2 * self.na + 2
+
+    def plus(self, model: int, axis: int) -> int:
+        return model * self.block + 2 * axis
+
+    def minus(self, model: int, axis: int) -> int:
+        return self.plus(model, axis) + 1
+
+    def min(self, model: int) -> int:
+        return model * self.block + 2 * self.na
+
+    def step(self, model: int) -> int:
+        return self.min(model) + 1
+
+    def position(self, axis: int) -> int:
+        return len(MODELS) * self.block + axis
+
+    def velocity(self, axis: int) -> int:
+        return len(MODELS) * self.block + self.na + axis
+
+    def primary_field(self, axis: int, name: str) -> int:
+        """Index of the primary model's ``xcom``, ``bos_upper`` or ``bos_lower``."""
+        return (len(MODELS) * self.block + 2 * self.na + 3 * axis
+                + ("xcom", "bos_upper", "bos_lower").index(name))
+
+    def detail_field(self, model: int, axis: int, name: str) -> int:
+        return (len(MODELS) * self.block + 5 * self.na + 3 * (model * self.na + axis)
+                + ("xcom", "bos_upper", "bos_lower").index(name))
+
+    @property
+    def size(self) -> int:
+        return len(MODELS) * self.block + 5 * self.na + (3 * len(MODELS) * self.na
+                                                        if self.detail else 0)
+
+    def build(self, sample) -> list:
+        """The vector of one :class:`~mos_monitor.monitor.MonitorSample`."""
+        vec: list = []
+        extend, append = vec.extend, vec.append
+        for m, s in zip(sample.margins, sample.step):
+            for am in m.axes:
+                extend(am[3:])                    # AxisMargin: xcom, upper, lower, plus, minus
+            append(m.min)
+            append(s)
+        extend(sample.position)
+        extend(sample.velocity)
+        for am in sample.margins[self.primary].axes:
+            extend(am[:3])
+        if self.detail:
+            for m in sample.margins:
+                for am in m.axes:
+                    extend(am[:3])
+        return vec
+
+    # -- CSV ------------------------------------------------------------------------------------
+
+    def csv_columns(self) -> list[tuple[str, int, str]]:
+        """(column, vector index, %-format) after ``stamp_ns, t_trial_s`` and before ``trial``."""
+        cols = []
+        for k, m in enumerate(MODELS):
+            for a, axis in enumerate(self.axes):
+                up, down = AXIS_DIRECTIONS[axis]
+                cols.append((f"{m}_margin_{up}", self.plus(k, a), "%.17g"))
+                cols.append((f"{m}_margin_{down}", self.minus(k, a), "%.17g"))
+            cols.append((f"{m}_margin_min", self.min(k), "%.17g"))
+            cols.append((f"{m}_step_predicted", self.step(k), "%d"))
+        for a, axis in enumerate(self.axes):
+            cols.append((f"com_pos_{axis}", self.position(a), "%.17g"))
+            cols.append((f"com_vel_{axis}", self.velocity(a), "%.17g"))
+        if not self.detail:
+            return cols
+        for k, m in enumerate(MODELS):
+            for a, axis in enumerate(self.axes):
+                up, down = AXIS_DIRECTIONS[axis]
+                cols.append((f"{m}_xcom_{axis}", self.detail_field(k, a, "xcom"), "%.17g"))
+                cols.append((f"{m}_bos_{up}", self.detail_field(k, a, "bos_upper"), "%.17g"))
+                cols.append((f"{m}_bos_{down}", self.detail_field(k, a, "bos_lower"), "%.17g"))
+        return cols
+
+    def csv_header(self) -> str:
+        return ",".join(["stamp_ns", "t_trial_s"] + [c for c, _, _ in self.csv_columns()]
+                        + ["trial"]) + "\n"
+
+    def csv_format(self) -> tuple[str, str, list[int]]:
+        """(row format with a trial time, row format without one, vector index of each
+        value column)."""
+        cols = self.csv_columns()
+        rest = ",".join(f for _, _, f in cols) + ",%d\n"
+        return "%d,%.17g," + rest, "%d,%s," + rest, [i for _, i, _ in cols]
+
+
+@dataclass(frozen=True)
+class OutMsg:
+    """One output message per sample: topic, type, and where its values come from.
+
+    ``src``: for f64/bool a vector index; for point (x, y) and for polygon (fwd, bwd, left,
+    right), each a vector index (int) or a constant (float).
+    """
+
+    topic: str
+    kind: str          # f64 | bool | point | polygon
+    src: Any
+
+    @property
+    def msgtype(self) -> str:
+        return {"f64": "std_msgs/msg/Float64", "bool": "std_msgs/msg/Bool",
+                "point": POINT, "polygon": POLYGON}[self.kind]
+
+
+def output_messages(settings: MonitorSettings, layout: Layout, ros: RosArgs) -> list[OutMsg]:
+    """The node's publications for one sample, in the node's order (DESIGN §2, node.py)."""
+    node = NODE_NAME
+
+    def topic(name: str) -> str:
+        return ros.resolve_topic(name, node)
+
+    axes = layout.axes
+    out: list[OutMsg] = []
+
+    def margins(prefix: str, k: int) -> None:
+        for a, axis in enumerate(axes):
+            up, down = AXIS_DIRECTIONS[axis]
+            out.append(OutMsg(topic(f"{prefix}margin/{up}"), "f64", layout.plus(k, a)))
+            out.append(OutMsg(topic(f"{prefix}margin/{down}"), "f64", layout.minus(k, a)))
+        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.min(k)))
+        out.append(OutMsg(topic(f"{prefix}step_predicted"), "bool", layout.step(k)))
+
+    margins("~/", layout.primary)
+    sag = axes.index("sagittal") if "sagittal" in axes else None
+    front = axes.index("frontal") if "frontal" in axes else None
+    x = layout.primary_field(sag, "xcom") if sag is not None else 0.0
+    y = layout.primary_field(front, "xcom") if front is not None else 0.0
+    out.append(OutMsg(topic("~/xcom"), "point", (x, y)))
+    values = settings.values
+    if sag is not None:
+        fwd, bwd = layout.primary_field(sag, "bos_upper"), layout.primary_field(sag, "bos_lower")
+    else:
+        fwd, bwd = float(values["bos.forward"]), float(values["bos.backward"])
+    if front is not None:
+        left = layout.primary_field(front, "bos_upper")
+        right = layout.primary_field(front, "bos_lower")
+    else:
+        left, right = float(values["bos.left"]), float(values["bos.right"])
+    out.append(OutMsg(topic("~/bos"), "polygon", (fwd, bwd, left, right)))
+    if settings["compare_models"]:
+        for k, m in enumerate(MODELS):
+            margins(f"~/{m}/", k)
+    return out
+
+
+def layout_for(settings: MonitorSettings, detail: bool = False) -> Layout:
+    return Layout(settings.axes, settings.primary, detail)
+
+
+# -- the output bag -------------------------------------------------------------------------------
+
+def _value(vec, src) -> float:
+    return vec[src] if isinstance(src, int) else src
+
+
+def _encode(msg: OutMsg, stamp: int, vec) -> bytes:
+    """One output message as CDR (the slow path, and the reference for the fast one)."""
+    if msg.kind == "f64":
+        return cdr.encode_float64(vec[msg.src])
+    if msg.kind == "bool":
+        return cdr.encode_bool(bool(vec[msg.src]))
+    if msg.kind == "point":
+        x, y = msg.src
+        return cdr.encode_point_stamped(stamp, BOS_FRAME, (_value(vec, x), _value(vec, y), 0.0))
+    fwd, bwd, left, right = (_value(vec, s) for s in msg.src)
+    return cdr.encode_polygon_stamped(stamp, BOS_FRAME, [(fwd, left, 0.0), (fwd, right, 0.0),
+                                                          (bwd, right, 0.0), (bwd, left, 0.0)])
+
+
+class _ChunkPacker:
+    """Builds MCAP chunks of fixed-size message records with numpy and hands them to the
+    rosbags MCAP storage writer that a BagWriter opened (its file, chunk list and counters).
+
+    One sample = one record per output message, always the same bytes except the stamps and
+    values, so a chunk of n samples is an (n × row) byte array: a template row broadcast,
+    then one strided assignment per variable field. The message index of each channel is
+    arithmetic (row offset + record offset). Input messages copied through (``--copy-inputs``)
+    are appended as raw records to the same chunk.
+    """
+
+    def __init__(self, bag, messages: list[OutMsg], copy_topics: Sequence[str]) -> None:
+        writer = bag._writer                           # rosbags Writer
+        storage = writer.storage                       # rosbags McapWriter
+        self.bag, self.writer, self.storage = bag, writer, storage
+        self.ids = [bag._connections[m.topic].id for m in messages]
+        self.topics = [m.topic for m in messages]
+        self.copy_ids = {t: bag._connections[t].id for t in copy_topics}
+        self.compression = storage.compression
+        self.compressor = storage.compressor
+        template = bytearray()
+        fields = []      # (byte offset, kind, source)
+        rec_offsets = []
+        for m, cid in zip(messages, self.ids):
+            data = _encode(m, 0, _ZeroVec())
+            start = len(template)
+            rec_offsets.append(start)
+            template += struct.pack("<BQHIQQ", 0x05, 22 + len(data), cid, 0, 0, 0) + data
+            fields.append((start + 15, "stamps", None))
+            d = start + 31
+            if m.kind == "f64":
+                fields.append((d + 4, "f64", m.src))
+            elif m.kind == "bool":
+                fields.append((d + 4, "u8", m.src))
+            else:
+                fields.append((d + 4, "sec", None))
+                fields.append((d + 8, "nsec", None))
+                head = cdr.header_size(BOS_FRAME)
+                if m.kind == "point":
+                    base = d + head + ((4 - head) & 7)
+                    for j, src in enumerate(m.src):
+                        self._const_or_field(template, fields, base + 8 * j, src, "f64")
+                else:
+                    base = d + head + ((-head) & 3) + 4
+                    fwd, bwd, left, right = m.src
+                    for j, (sx, sy) in enumerate(((fwd, left), (fwd, right), (bwd, right),
+                                                  (bwd, left))):
+                        self._const_or_field(template, fields, base + 12 * j, sx, "f32")
+                        self._const_or_field(template, fields, base + 12 * j + 4, sy, "f32")
+        self.row = len(template)
+        self.template = np.frombuffer(bytes(template), dtype=(np.void, self.row))[0]
+        # one structured dtype over the whole row: each variable field typed at its (unaligned)
+        # offset, so that filling a field for n samples is one strided 1-D copy
+        types = {"stamps": "<u8", "f64": "<f8", "f32": "<f4", "u8": "u1", "sec": "<i4",
+                 "nsec": "<u4"}
+        names, formats, offsets, self.fields = [], [], [], []
+        for k, (offset, kind, src) in enumerate(fields):
+            if kind == "stamps":       # log time and publish time, both the sample's stamp
+                for j in (0, 8):
+                    names.append(f"f{len(names)}")
+                    formats.append("<u8")
+                    offsets.append(offset + j)
+                    self.fields.append((names[-1], kind, src))
+                continue
+            names.append(f"f{len(names)}")
+            formats.append(types[kind])
+            offsets.append(offset)
+            self.fields.append((names[-1], kind, src))
+        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                               "itemsize": self.row})
+        self.rec_offsets = np.array(rec_offsets, dtype=np.uint64)
+        self.raw = bytearray()
+        self.raw_index: dict[int, list[tuple[int, int]]] = collections.defaultdict(list)
+        self.raw_min = 2**63 - 1
+        self.raw_max = 0
+        self._flushed_pending = False
+
+    @staticmethod
+    def _const_or_field(template: bytearray, fields: list, offset: int, src, kind: str) -> None:
+        if isinstance(src, int):
+            fields.append((offset, kind, src))
+        else:
+            fmt = "<d" if kind == "f64" else "<f"
+            struct.pack_into(fmt, template, offset, float(src))
+
+    @staticmethod
+    def compatible(bag) -> bool:
+        """True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
+        writer = getattr(bag, "_writer", None)
+        storage = getattr(writer, "storage", None)
+        chunk = getattr(storage, "chunk", None)
+        return (isinstance(getattr(bag, "_connections", None), dict)
+                and type(storage).__name__ == "McapWriter"
+                and all(hasattr(storage, a) for a in ("bio", "chunks", "channel_stats",
+                                                     "message_start_time", "message_end_time",
+                                                     "close_chunk", "compression", "compressor"))
+                and all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time",
+                                                   "message_end_time"))
+                and all(hasattr(writer, a) for a in ("counts", "min_timestamp", "max_timestamp"))
+                and getattr(writer, "compression_mode", None) is not None
+                and getattr(writer.compression_mode, "name", "") in ("NONE", "STORAGE"))
+
+    def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
+        """One chunk of samples: stamps (uint64, ns) and their vectors (one row each)."""
+        self.flush(stamps, values)
+
+    def copy(self, topic: str, log_time: int, raw: bytes) -> None:
+        cid = self.copy_ids[topic]
+        self.raw_index[cid].append((log_time, len(self.raw)))
+        self.raw += struct.pack("<BQHIQQ", 0x05, 22 + len(raw), cid, 0, log_time, log_time)
+        self.raw += raw
+        if log_time < self.raw_min:
+            self.raw_min = log_time
+        if log_time > self.raw_max:
+            self.raw_max = log_time
+        if len(self.raw) > (1 << 20):
+            self.flush()
+
+    def _pack_samples(self, stamps: np.ndarray, values: np.ndarray) -> bytes:
+        n = len(stamps)
+        arr = np.empty(n, dtype=self.dtype)
+        arr.view((np.void, self.row))[:] = self.template
+        sec = nsec = None
+        for name, kind, src in self.fields:
+            if kind == "stamps":
+                arr[name] = stamps
+            elif kind == "f64" or kind == "f32":
+                arr[name] = values[:, src]
+            elif kind == "u8":
+                arr[name] = values[:, src] != 0.0
+            elif kind == "sec":
+                if sec is None:
+                    sec = (stamps // 1_000_000_000).astype("<i4")
+                arr[name] = sec
+            elif kind == "nsec":
+                if nsec is None:
+                    nsec = (stamps % 1_000_000_000).astype("<u4")
+                arr[name] = nsec
+        return arr.tobytes()
+
+    def flush(self, stamps: Optional[np.ndarray] = None,
+              values: Optional[np.ndarray] = None) -> None:
+        """Write one chunk: the samples given (if any) and the copied input messages so far."""
+        n = 0 if stamps is None else len(stamps)
+        if not n and not self.raw:
+            return
+        storage, writer = self.storage, self.writer
+        if not self._flushed_pending:
+            # rosbags keeps the schema and channel records in its pending chunk: write it first
+            # so that they precede every message (a chunk without messages has times 0, 0)
+            pending = storage.chunk
+            if pending.bio.tell():
+                if not pending.msgs:
+                    pending.message_start_time = pending.message_end_time = 0
+                storage.close_chunk()
+            self._flushed_pending = True
+        index: list[tuple[int, bytes]] = []
+        parts = []
+        start, end = 2**63 - 1, 0
+        counts: dict[int, int] = collections.Counter()
+        if n:
+            parts.append(self._pack_samples(stamps, values))
+            start, end = int(stamps[0]), int(stamps[-1])
+            rows = np.arange(n, dtype=np.uint64) * np.uint64(self.row)
+            entries = np.empty((n, 2), dtype="<u8")
+            entries[:, 0] = stamps
+            for cid, off in zip(self.ids, self.rec_offsets):
+                entries[:, 1] = rows + off
+                index.append((cid, entries.tobytes()))
+                counts[cid] += n
+        base = sum(len(p) for p in parts)
+        if self.raw:
+            parts.append(bytes(self.raw))
+            start, end = min(start, self.raw_min), max(end, self.raw_max)
+            for cid, items in self.raw_index.items():
+                index.append((cid, b"".join(struct.pack("<QQ", t, base + o) for t, o in items)))
+                counts[cid] += len(items)
+        records = b"".join(parts)
+        data = self.compressor(records) if self.compression else records
+        comp = self.compression.encode()
+        body = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
+                + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(data)))
+        bio = storage.bio
+        chunk_start = bio.tell()
+        bio.write(struct.pack("<BQ", 0x06, len(body) + len(data)))
+        bio.write(body)
+        bio.write(data)
+        chunk_end = bio.tell()
+        offsets = []
+        merged: dict[int, list[bytes]] = collections.defaultdict(list)
+        for cid, entries in index:
+            merged[cid].append(entries)
+        for cid in sorted(merged):
+            entries = b"".join(merged[cid])
+            offsets.append((cid, bio.tell()))
+            bio.write(struct.pack("<BQHI", 0x07, 6 + len(entries), cid, len(entries)))
+            bio.write(entries)
+        rec = BytesIO()
+        rec.write(struct.pack("<QQQQ", start, end, chunk_start, chunk_end - chunk_start))
+        rec.write(struct.pack("<I", 10 * len(offsets)))
+        for cid, off in offsets:
+            rec.write(struct.pack("<HQ", cid, off))
+        rec.write(struct.pack("<Q", bio.tell() - chunk_end))
+        rec.write(struct.pack("<I", len(comp)) + comp)
+        rec.write(struct.pack("<QQ", len(data), len(records)))
+        storage.chunks.append(rec)
+        storage.message_start_time = min(storage.message_start_time, start)
+        storage.message_end_time = max(storage.message_end_time, end)
+        writer.min_timestamp = min(writer.min_timestamp, start)
+        writer.max_timestamp = max(writer.max_timestamp, end)
+        by_id = {cid: topic for topic, cid in zip(self.topics, self.ids)}
+        by_id.update({cid: topic for topic, cid in self.copy_ids.items()})
+        for cid, c in counts.items():
+            storage.channel_stats[cid] = storage.channel_stats.get(cid, 0) + c
+            writer.counts[cid] = writer.counts.get(cid, 0) + c
+            self.bag.counts[by_id[cid]] = self.bag.counts.get(by_id[cid], 0) + c
+        self.raw = bytearray()
+        self.raw_index = collections.defaultdict(list)
+        self.raw_min, self.raw_max = 2**63 - 1, 0
+
+
+class _ZeroVec:
+    """A vector that is 0.0 everywhere (to lay out a record's template)."""
+
+    def __getitem__(self, index: int) -> float:
+        return 0.0
+
+
+class OutputBag:
+    """The replay's output bag: a :class:`~mos_monitor.bagwrite.BagWriter` plus the fast
+    chunk packer (or, if the packer cannot attach, one ``write_raw`` per message)."""
+
+    def __init__(self, path: Path, *, force: bool, messages: list[OutMsg],
+                 copy_topics: dict[str, str], fast: bool = True) -> None:
+        from .bagwrite import BagWriter, BagWriteError, OutputExistsError
+        try:
+            self.bag = BagWriter(path, force=force)
+        except OutputExistsError as exc:
+            raise OutputError(str(exc)) from None
+        except (BagWriteError, OSError) as exc:
+            raise OutputError(f"{path}: cannot write the output bag: {exc}") from None
+        self.messages = messages
+        try:
+            for m in messages:
+                self.bag.add_topic(m.topic, m.msgtype, transient_local=(m.kind == "bool"))
+            for topic, msgtype in copy_topics.items():
+                self.bag.add_topic(topic, msgtype)
+        except Exception as exc:
+            self.bag.abort()
+            raise OutputError(f"{path}: cannot declare the output topics: {exc}") from None
+        self.packer = _ChunkPacker(self.bag, messages, list(copy_topics)) \
+            if fast and _ChunkPacker.compatible(self.bag) else None
+        self.fast = self.packer is not None
+
+    def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
+        """A batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
+        if self.packer is not None:
+            self.packer.add_batch(stamps, values)
+            return
+        for stamp, vec in zip(stamps.tolist(), values.tolist()):
+            for m in self.messages:
+                self.bag.write_raw(m.topic, stamp, _encode(m, stamp, vec))
+
+    def copy(self, topic: str, log_time: int, raw: bytes) -> None:
+        if self.packer is not None:
+            self.packer.copy(topic, log_time, raw)
+        else:
+            self.bag.write_raw(topic, log_time, raw)
+
+    def close(self) -> Path:
+        if self.packer is not None:
+            self.packer.flush()
+        return self.bag.close()
+
+    def abort(self) -> None:
+        self.bag.abort()
+
+
+# -- atomic files ---------------------------------------------------------------------------------
+
+class AtomicFile:
+    """A file written under a temporary sibling name and renamed into place by
+    :meth:`commit`, so that a crash never leaves a half-written file under the real name."""
+
+    def __init__(self, path: Path, *, force: bool, binary: bool = False) -> None:
+        self.path = path
+        self.force = force
+        if path.exists() and not force:
+            raise OutputError(f"{path} exists already; not overwriting it (use --force)")
+        self.tmp = path.parent / f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self.f = open(self.tmp, "wb" if binary else "w", encoding=None if binary else "utf-8",
+                          newline=None if binary else "")
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write: {exc.strerror}") from None
+
+    def commit(self) -> Path:
+        self.f.close()
+        if self.path.exists() and not self.force:
+            self.abort()
+            raise OutputError(f"{self.path} appeared meanwhile; not overwriting it (use --force)")
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self.f.close()
+        finally:
+            try:
+                self.tmp.unlink()
+            except FileNotFoundError:
+                pass
+
+
+def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps: np.ndarray,
+                    times: np.ndarray, trials: np.ndarray, values: np.ndarray) -> str:
+    """CSV lines of a batch of samples. ``times`` is NaN where no trial was running (the
+    ``t_trial_s`` field is then empty). Floats as ``%.17g`` (they read back bit-exact)."""
+    rows = values[:, columns].tolist()
+    out = []
+    append = out.append
+    for stamp, t, trial, row in zip(stamps.tolist(), times.tolist(), trials.tolist(), rows):
+        if t == t:
+            append(fmt % (stamp, t, *row, trial))
+        else:
+            append(fmt_no_trial % (stamp, "", *row, trial))
+    return "".join(out)
+
+
+def _csv_child(conn, path: str, header: str, fmt: str, fmt_no_trial: str,
+               columns: list[int]) -> None:
+    """The CSV formatter process: batches in, lines to ``path``; says 'ok' or the error."""
+    try:
+        with open(path, "w", encoding="utf-8", newline="") as f:
+            f.write(header)
+            while True:
+                item = conn.recv()
+                if item is None:
+                    break
+                f.write(format_csv_rows(fmt, fmt_no_trial, columns, *item))
+        conn.send(("ok", ""))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception:
+            pass
+
+
+class CsvSink:
+    """The per-sample CSV, written batch by batch under a temporary name.
+
+    Formatting floats is the most expensive step of the replay after the Monitor itself
+    (~0.35 µs per number), so where a child process can be forked the batches are formatted
+    and written there, on the other core, while the bag streams on; otherwise (no fork, or
+    inside a --jobs worker) here. The bytes are the same either way.
+    """
+
+    def __init__(self, path: Path, *, force: bool, layout: Layout, parallel: bool) -> None:
+        self.file = AtomicFile(path, force=force)
+        header = layout.csv_header()
+        self.fmt, self.fmt_no_trial, self.columns = layout.csv_format()
+        self.child = None
+        self.conn = None
+        if parallel:
+            import multiprocessing
+            if "fork" in multiprocessing.get_all_start_methods() and \
+                    not multiprocessing.current_process().daemon:
+                ctx = multiprocessing.get_context("fork")
+                parent, child = ctx.Pipe()
+                self.file.f.close()
+                # the child gets only the CSV's value columns, in CSV order
+                self.child = ctx.Process(target=_csv_child, daemon=True, args=(
+                    child, str(self.file.tmp), header, self.fmt, self.fmt_no_trial,
+                    list(range(len(self.columns)))))
+                self.child.start()
+                child.close()
+                self.conn = parent
+        if self.child is None:
+            self.file.f.write(header)
+
+    def add_batch(self, stamps: np.ndarray, times: np.ndarray, trials: np.ndarray,
+                  values: np.ndarray) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.send((stamps, times, trials, values[:, self.columns]))
+                return
+            except (BrokenPipeError, EOFError, OSError):
+                self._finish()      # raises with the child's reason
+        self.file.f.write(format_csv_rows(self.fmt, self.fmt_no_trial, self.columns, stamps,
+                                          times, trials, values))
+
+    def _finish(self) -> None:
+        if self.child is None:
+            return
+        child, conn, self.child, self.conn = self.child, self.conn, None, None
+        status = ("error", "the CSV writer process ended unexpectedly")
+        try:
+            conn.send(None)
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+        try:
+            status = conn.recv()     # 'ok', or the error the child sent before it ended
+        except (EOFError, OSError):
+            pass
+        child.join()
+        conn.close()
+        if status[0] != "ok":
+            raise OutputError(f"{self.file.path}: cannot write the CSV: {status[1]}")
+
+    def commit(self) -> Path:
+        self._finish()
+        return self.file.commit()
+
+    def abort(self) -> None:
+        if self.child is not None:
+            self.child.kill()
+            self.child.join()
+            self.child = None
+        self.file.abort()
+
+
+# -- one bag --------------------------------------------------------------------------------------
+
+@dataclass
+class Job:
+    """Everything a worker needs to replay one bag (picklable)."""
+
+    bag: str
+    stem: str
+    out_dir: str
+    overrides: dict
+    ros: RosArgs
+    profile: Optional[str]
+    force: bool
+    copy_inputs: bool
+    figure: bool
+    all_figures: bool
+    csv_detail: bool = False
+    fast_writer: bool = True
+    parallel_csv: bool = True
+
+
+@dataclass
+class BagResult:
+    """What replaying one bag gave."""
+
+    bag: str
+    stem: str
+    code: int = EXIT_OK
+    lines: list[str] = field(default_factory=list)
+    trials: list[TrialResult] = field(default_factory=list)
+    outputs: list[str] = field(default_factory=list)
+    samples: int = 0
+    computed: int = 0
+    seconds: float = 0.0
+
+
+def output_paths(out_dir: Path, stem: str, figure: bool) -> dict[str, Path]:
+    """The per-bag outputs (figures beyond the first trial are named at run time)."""
+    paths = {"bag": out_dir / f"{stem}_mos", "csv": out_dir / f"{stem}.csv",
+             "summary_csv": out_dir / f"{stem}_summary.csv",
+             "summary_txt": out_dir / f"{stem}_summary.txt"}
+    if figure:
+        paths["figure"] = out_dir / f"{stem}.png"
+    return paths
+
+
+class _Figure:
+    """Collects one trial's series for its figure."""
+
+    def __init__(self, tracker: TrialTracker, settings: MonitorSettings, layout: Layout,
+                 ring_com, ring_platform) -> None:
+        from . import figure
+        self.figure = figure
+        self.tracker = tracker
+        profile = tracker.profile
+        self.selection = figure.select_side(profile, layout.axes)
+        a = layout.axes.index(self.selection.axis)
+        self.idx = [(layout.plus if self.selection.upper else layout.minus)(k, a)
+                    for k in range(len(MODELS))]
+        self.lab = settings.lab_axes[self.selection.axis]
+        self.window = figure.plot_window(profile)
+        self.com = figure.Series(1 + len(MODELS))
+        self.platform = figure.Series(2)
+        start = tracker.start_ns
+        lo, hi = self.window
+        for stamp, vec in ring_com:
+            t = (stamp - start) * 1e-9
+            if lo <= t <= hi:
+                self.add_com(t, vec)
+        for stamp, vel in ring_platform:
+            self.add_platform(stamp, vel)
+
+    def add_com(self, t: float, vec: list) -> None:
+        i0, i1, i2 = self.idx
+        self.com.append((t, vec[i0], vec[i1], vec[i2]))
+
+    def add_platform(self, stamp: int, vel) -> None:
+        t = (stamp - self.tracker.start_ns) * 1e-9
+        lo, hi = self.window
+        if lo - 0.1 <= t <= hi + 0.1:
+            i, s = self.lab
+            self.platform.append((t, s * vel[i]))
+
+    def render(self, path: Path, result: TrialResult, bag: str) -> None:
+        predicted = {m: result.models[m].t_step_predicted for m in MODELS}
+        title = (f"{bag}, trial {result.trial}: {result.profile or 'no profile (static BoS)'}"
+                 f" — {self.selection.direction} margin")
+        self.figure.render(path, title=title, profile=self.tracker.profile,
+                           selection=self.selection, com=self.com.array(),
+                           platform=self.platform.array(), predicted=predicted,
+                           observed_step=result.t_observed_step, window=self.window)
+
+
+def _check_topics(bag, roles: dict[str, tuple[str, tuple[str, ...], bool]]) -> None:
+    """Raise InputError naming the topic if a required one is missing or has a wrong type."""
+    known = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(bag.topics.items())) or "none"
+    for role, (topic, types, required) in roles.items():
+        info = bag.topics.get(topic)
+        if info is None:
+            if required:
+                raise InputError(
+                    f"no topic {topic} ({role}) in the bag; it has: {known}. Remap with "
+                    f"-r {role}:=/the/topic")
+            continue
+        if info.msgtype not in types:
+            raise InputError(f"topic {topic} ({role}) has type {info.msgtype or '(no schema)'}, "
+                             f"expected {' or '.join(types)}")
+        if info.encoding and info.encoding != "cdr":
+            raise InputError(f"topic {topic} ({role}) is encoded as {info.encoding!r}, not cdr")
+        if required and info.count == 0:
+            raise InputError(f"topic {topic} ({role}) has no messages")
+
+
+def replay_bag(job: Job) -> BagResult:
+    """Replay one bag; never raises for bad input (the code and lines say what happened)."""
+    result = BagResult(job.bag, job.stem)
+    t_start = time.perf_counter()
+    try:
+        _replay(job, result)
+    except InputError as exc:
+        result.code = EXIT_UNUSABLE
+        result.lines.append(f"{job.bag}: unusable: {exc}")
+    except BagError as exc:
+        result.code = EXIT_UNUSABLE
+        result.lines.append(f"{job.bag}: unusable: {exc}")
+    except OutputError as exc:
+        result.code = EXIT_OUTPUT
+        result.lines.append(f"{job.bag}: {exc}")
+    except ConfigurationError as exc:
+        result.code = EXIT_USAGE
+        result.lines.append(f"{job.bag}: invalid configuration: {exc.field}: {exc.reason}")
+    result.seconds = time.perf_counter() - t_start
+    return result
+
+
+def _replay(job: Job, result: BagResult) -> None:
+    overrides = dict(job.overrides)
+    settings = build_settings(overrides)
+    ros = job.ros
+    node = NODE_NAME
+    com_type = POINT if settings["com.msg_type"] == "point" else ODOMETRY
+    topics = {
+        "com": ros.resolve_topic("com", node),
+        "platform": ros.resolve_topic("platform", node),
+        "trial_start": ros.resolve_topic("trial_start", node),
+        "bos_markers": ros.resolve_topic("bos_markers", node),
+    }
+    step_topic = ros.resolve_topic(SIM_STEP_TOPIC, node)
+    onset_platform = settings["onset.source"] == "platform"
+    out_dir = Path(job.out_dir)
+    paths = output_paths(out_dir, job.stem, job.figure)
+
+    with open_bag(job.bag) as bag:
+        report = bag.report
+        trigger = bag.topics.get(topics["trial_start"])
+        has_trigger = trigger is not None and trigger.count != 0
+        _check_topics(bag, {
+            "com": (topics["com"], (com_type,), True),
+            "platform": (topics["platform"], (ODOMETRY,), True),
+            "trial_start": (topics["trial_start"], (HEADER,), False),
+            "bos_markers": (topics["bos_markers"], (POLYGON,), False),
+            "sim step": (step_topic, (HEADER,), False),
+        })
+        if not has_trigger and not (onset_platform and settings.profile is not None):
+            raise InputError(
+                f"no trigger: topic {topics['trial_start']} is missing or empty, so the "
+                "perturbation schedule has no time zero. Remap it (-r trial_start:=/topic), or "
+                "detect the onset from the platform: --profile NAME -p onset.source:=platform")
+        if not report.complete:
+            result.lines.append(f"{job.bag}: the input is damaged; salvaging:")
+        messages = output_messages(settings, layout_for(settings, job.csv_detail), ros)
+        copy_topics = {t: i.msgtype for t, i in bag.topics.items()} if job.copy_inputs else {}
+        for t in copy_topics:
+            if t in {m.topic for m in messages}:
+                raise InputError(f"--copy-inputs: input topic {t} is also an output topic")
+        writers: list = []
+        try:
+            out = OutputBag(paths["bag"], force=job.force, messages=messages,
+                            copy_topics=copy_topics, fast=job.fast_writer)
+            writers.append(out)
+            csv = CsvSink(paths["csv"], force=job.force,
+                          layout=layout_for(settings, job.csv_detail), parallel=job.parallel_csv)
+            writers.append(csv)
+            stats = _stream(job, settings, bag, topics, step_topic, out, csv, result, writers)
+        except BaseException:
+            for w in writers:
+                w.abort()
+            raise
+        # -- what was read ------------------------------------------------------------------
+        bad = stats["undecodable"]
+        lost = not report.complete or bad
+        if lost:
+            result.lines.extend("  " + line for line in report.summary().splitlines())
+            for topic, n in bad.items():
+                result.lines.append(f"  {topic}: {n} messages could not be decoded (skipped)")
+        if result.computed == 0:
+            for w in writers:
+                w.abort()
+            raise InputError("no CoM sample could be computed" + _fault_text(stats["monitor"]))
+        outputs = [w.close() if isinstance(w, OutputBag) else w.commit() for w in writers]
+        result.outputs.extend(str(p) for p in outputs)
+        if lost:
+            result.code = EXIT_SALVAGED
+    rejected = result.samples - result.computed
+    line = (f"{job.bag}: {result.samples} CoM samples, {result.computed} computed"
+            f"{f', {rejected} rejected' if rejected else ''}; {len(result.trials)} trial"
+            f"{'s' if len(result.trials) != 1 else ''}")
+    result.lines.insert(0, line)
+    if rejected:
+        result.lines.append("  rejected:" + _fault_text(stats["monitor"]))
+    if not out.fast:
+        result.lines.append("  note: output bag written message by message (the fast packer "
+                            "could not attach to this rosbags version)")
+
+
+def _render(fig: "_Figure", path: Path, res: TrialResult, stem: str):
+    """Draw a figure in a forked child process, so that matplotlib runs on the other core
+    while the bag streams on; returns the process (join it), or None if it was drawn here
+    (no fork on this platform, or inside a --jobs worker, which may not have children)."""
+    import multiprocessing
+    if "fork" in multiprocessing.get_all_start_methods() and \
+            not multiprocessing.current_process().daemon:
+        child = multiprocessing.get_context("fork").Process(
+            target=fig.render, args=(path, res, stem), daemon=True)
+        child.start()
+        return child
+    fig.render(path, res, stem)
+    return None
+
+
+def _fault_text(monitor: Monitor) -> str:
+    parts = []
+    for name, fault in monitor.faults.items():
+        if fault.count:
+            detail = f" ({fault.last_detail})" if fault.last_detail else ""
+            parts.append(f" {fault.count} × {name}: {FAULTS[name]}{detail}")
+    return ";".join(parts) if parts else ""
+
+
+def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: str,
+            out: OutputBag, csv: "CsvSink", result: BagResult, writers: list) -> dict:
+    """The hot loop: every message, in order, through one Monitor."""
+    monitor = Monitor(settings)
+    layout = layout_for(settings, job.csv_detail)
+    lines: list[str] = []
+    figure_on = job.figure
+    out_dir = Path(job.out_dir)
+    primary = MODELS[settings.primary]
+    COM, PLATFORM, TRIGGER, MARKERS, STEP = 1, 2, 3, 4, 5
+    kinds = {topics["com"]: COM, topics["platform"]: PLATFORM,
+             topics["trial_start"]: TRIGGER, topics["bos_markers"]: MARKERS, step_topic: STEP}
+    read = set(kinds) & set(bag.topics)
+    if job.copy_inputs:
+        read = set(bag.topics)
+    com_decode = cdr.decode_point_stamped if settings["com.msg_type"] == "point" else \
+        cdr.decode_odometry
+    point_input = settings["com.msg_type"] == "point"
+    decode_odometry = cdr.decode_odometry
+    on_com, on_platform = monitor.on_com, monitor.on_platform
+    undecodable: dict[str, int] = collections.Counter()
+    ring_com: collections.deque = collections.deque(maxlen=RING)
+    ring_platform: collections.deque = collections.deque(maxlen=RING)
+    min_index = [layout.min(k) for k in range(len(MODELS))]
+    step_index = [layout.step(k) for k in range(len(MODELS))]
+    build = layout.build
+    copy = out.copy if job.copy_inputs else None
+    state = {"trial_obj": monitor.trial, "tracker": None, "figure": None, "count": 0,
+             "last_trigger": None}
+    figures: list[tuple[str, Any]] = []
+
+    def finish_trial() -> None:
+        tracker = state["tracker"]
+        if tracker is None:
+            return
+        res = tracker.finish()
+        result.trials.append(res)
+        fig = state["figure"]
+        if fig is not None:
+            name = f"{job.stem}.png" if res.trial == 1 else f"{job.stem}_trial{res.trial}.png"
+            af = AtomicFile(out_dir / name, force=job.force, binary=True)
+            writers.append(af)
+            af.f.close()
+            figures.append((name, _render(fig, af.tmp, res, job.stem)))
+        state["tracker"] = state["figure"] = None
+
+    def new_trial() -> None:
+        finish_trial()
+        trial = monitor.trial
+        state["trial_obj"] = trial
+        if trial.start_ns is None and not trial.suppressed:
+            return
+        state["count"] += 1
+        note = ""
+        start = trial.start_ns
+        if trial.suppressed:
+            name, stamp = state["last_trigger"] or ("", 0)
+            note = f"trigger names unknown profile {name!r}: margins suppressed"
+            start = stamp
+        tracker = TrialTracker(job.stem, state["count"], start, trial.profile, primary, note,
+                               min_index, step_index)
+        for s in steps:
+            tracker.observe_step(s)
+        state["tracker"] = tracker
+        if figure_on and not trial.suppressed and (state["count"] == 1 or job.all_figures):
+            state["figure"] = _Figure(tracker, settings, layout, ring_com, ring_platform)
+
+    steps: list[int] = []
+    profile_override = job.profile
+    samples = computed = 0
+    nan = math.nan
+    b_stamps: list[int] = []
+    b_times: list[float] = []
+    b_trials: list[int] = []
+    b_packed: list[bytes] = []
+    pack = struct.Struct(f"<{layout.size}d").pack     # the vector as float64 (flags 0.0/1.0)
+
+    def flush_batch() -> None:
+        if not b_packed:
+            return
+        stamps = np.array(b_stamps, dtype="<u8")
+        values = np.frombuffer(b"".join(b_packed), dtype="<f8").reshape(len(b_packed),
+                                                                         layout.size)
+        out.add_batch(stamps, values)
+        csv.add_batch(stamps, np.array(b_times), np.array(b_trials, dtype=np.int64), values)
+        b_stamps.clear()
+        b_times.clear()
+        b_trials.clear()
+        b_packed.clear()
+
+    for topic, _msgtype, log_time, raw in bag.messages(read):
+        if copy is not None:
+            copy(topic, log_time, raw)
+        kind = kinds.get(topic)
+        if kind == COM:
+            samples += 1
+            try:
+                if point_input:
+                    stamp, frame, pos = com_decode(raw)
+                    vel = None
+                else:
+                    stamp, frame, pos, vel = com_decode(raw)
+            except cdr.CdrError:
+                undecodable[topic] += 1
+                continue
+            if monitor.trial is not state["trial_obj"]:
+                new_trial()
+            sample = on_com(stamp, frame, pos, vel)
+            tracker = state["tracker"]
+            if sample is None:
+                if tracker is not None:
+                    tracker.rejected += 1
+                continue
+            computed += 1
+            vec = build(sample)
+            t = sample.t_trial
+            b_stamps.append(stamp)
+            b_times.append(nan if t is None else t)
+            b_trials.append(state["count"] if tracker is not None else 0)
+            b_packed.append(pack(*vec))
+            if len(b_packed) >= BATCH:
+                flush_batch()
+            if tracker is not None and t is not None:
+                tracker.add(t, vec)
+                fig = state["figure"]
+                if fig is not None and fig.window[0] <= t <= fig.window[1]:
+                    fig.add_com(t, vec)
+            if figure_on:
+                ring_com.append((stamp, vec))
+        elif kind == PLATFORM:
+            try:
+                stamp, frame, pos, vel = decode_odometry(raw)
+            except cdr.CdrError:
+                undecodable[topic] += 1
+                continue
+            on_platform(stamp, frame, pos, vel)
+            if figure_on:
+                ring_platform.append((stamp, vel))
+                fig = state["figure"]
+                if fig is not None:
+                    fig.add_platform(stamp, vel)
+        elif kind == TRIGGER:
+            try:
+                stamp, name = cdr.decode_header(raw)
+            except cdr.CdrError:
+                undecodable[topic] += 1
+                continue
+            state["last_trigger"] = (name, stamp)
+            ok = monitor.on_trial_start(stamp, "" if profile_override else name)
+            if not ok:
+                lines.append(f"  trigger at {stamp} ns names unknown profile {name!r}; margins "
+                             "suppressed until the next trigger (use --profile NAME to override)")
+        elif kind == MARKERS:
+            try:
+                stamp, frame, points = cdr.decode_polygon_stamped(raw)
+            except cdr.CdrError:
+                undecodable[topic] += 1
+                continue
+            monitor.on_bos_markers(stamp, frame, points)
+        elif kind == STEP:
+            try:
+                stamp, _ = cdr.decode_header(raw)
+            except cdr.CdrError:
+                undecodable[topic] += 1
+                continue
+            steps.append(stamp)
+            if len(steps) > 10000:
+                del steps[:-1]
+            tracker = state["tracker"]
+            if tracker is not None:
+                tracker.observe_step(stamp)
+    if monitor.trial is not state["trial_obj"]:
+        new_trial()
+    finish_trial()
+    flush_batch()
+    for name, child in figures:
+        if child is not None:
+            child.join()
+            if child.exitcode != 0:
+                raise OutputError(f"{out_dir / name}: drawing the figure failed (exit code "
+                                  f"{child.exitcode})")
+    result.samples, result.computed = samples, computed
+    result.lines.extend(lines)
+    # the per-bag summary files, next to the CSV
+    summary_csv = AtomicFile(out_dir / f"{job.stem}_summary.csv", force=job.force)
+    writers.append(summary_csv)
+    write_csv(summary_csv.f, result.trials)
+    if result.trials:
+        summary_txt = AtomicFile(out_dir / f"{job.stem}_summary.txt", force=job.force)
+        writers.append(summary_txt)
+        summary_txt.f.write(format_table(result.trials) + "\n")
+    return {"undecodable": undecodable, "monitor": monitor}
+
+
+# -- the command line -----------------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # exit 2 with one line, no traceback
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=_PROG, description=(
+        "Replay rosbag2 bags through the mos_monitor computation: margins of stability of "
+        "every model per CoM sample (CSV + output bag), a per-trial summary like Table 4 of "
+        "Inkol & Vallis (2019), and a figure like its Fig. 2A."),
+        epilog="Exit codes: 0 ok, 2 usage/configuration, 3 input salvaged partially, 4 input "
+               "unusable, 5 output exists or unwritable, 1 internal error, 130 interrupted. "
+               "The node's own command line is accepted too: --ros-args --params-file F "
+               "-r a:=b -p name:=value [--].")
+    p.add_argument("bags", nargs="+", metavar="BAG",
+                   help="rosbag2 bag directory, .mcap/.db3 file, or a folder of bags")
+    p.add_argument("-o", "--out", default="replay_out", metavar="DIR",
+                   help="output directory (default: ./replay_out)")
+    p.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                   help="parameters YAML of the node (default: the package's "
+                        "config/mos_monitor.yaml); may be repeated, later files win")
+    p.add_argument("-r", "--remap", action="append", default=[], metavar="NAME:=TOPIC",
+                   help="remap an input or output topic, e.g. -r com:=/mocap/com")
+    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="set a parameter (YAML value), e.g. -p model:=sh")
+    p.add_argument("--profile", metavar="NAME",
+                   help="perturbation profile of every trial (default: each trigger's frame_id)")
+    p.add_argument("--force", action="store_true", help="replace existing outputs")
+    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                   help="bags processed in parallel (default 1)")
+    p.add_argument("--copy-inputs", action="store_true",
+                   help="copy the input bag's topics into the output bag")
+    p.add_argument("--no-figure", action="store_true", help="do not draw figures")
+    p.add_argument("--all-figures", action="store_true",
+                   help="draw every trial (<stem>_trial<N>.png), not only the first")
+    p.add_argument("--csv-detail", action="store_true",
+                   help="also write each model's xcom and adjusted BoS bounds to the CSV")
+    p.add_argument("-q", "--quiet", action="store_true", help="print only the summary table "
+                   "and errors")
+    return p
+
+
+def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, RosArgs]:
+    try:
+        ros, rest = parse_ros_args(list(argv))
+    except RosArgsError as exc:
+        raise UsageError(str(exc)) from None
+    args = build_parser().parse_args(rest)
+    own = RosArgs()
+    try:
+        for text in args.remap:
+            own.add_remap(text, "-r")
+        for text in args.param:
+            own.add_param(text, "-p")
+    except RosArgsError as exc:
+        raise UsageError(str(exc)) from None
+    own.params_files = list(args.params_file)
+    # the --ros-args sections come first, the replay's own options override them
+    ros.merge(own)
+    if args.jobs < 1:
+        raise UsageError("--jobs must be at least 1")
+    return args, ros
+
+
+def configuration(args: argparse.Namespace, ros: RosArgs) -> tuple[dict, MonitorSettings]:
+    """Parameter values (files, then -p, then --profile) and the validated settings."""
+    node = ros.node_name or NODE_NAME
+    files = ros.params_files or [str(package_config_dir() / "mos_monitor.yaml")]
+    values: dict[str, Any] = {}
+    for path in files:
+        values.update(load_params_file(path, node))
+    values.update(ros.parameters_for(node))
+    values.pop("use_sim_time", None)
+    if args.profile is not None:
+        values["profile"] = args.profile
+    return values, build_settings(values)
+
+
+def _unique_stems(bags: Sequence[Path]) -> list[str]:
+    stems, seen = [], collections.Counter()
+    for bag in bags:
+        stem = bag.stem if bag.is_file() else bag.name
+        seen[stem] += 1
+        stems.append(stem if seen[stem] == 1 else f"{stem}_{seen[stem]}")
+    return stems
+
+
+def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
+    """The whole command; returns the exit code."""
+    stdout = stdout or sys.stdout
+    stderr = stderr or sys.stderr
+
+    def err(text: str) -> None:
+        print(f"{_PROG}: {text}", file=stderr)
+
+    try:
+        args, ros = parse_args(argv)
+        overrides, settings = configuration(args, ros)
+    except UsageError as exc:
+        err(f"error: {exc}")
+        err("usage: replay BAG [BAG ...] [-o DIR] [--params-file F] [-r NAME:=TOPIC] "
+            "[-p NAME:=VALUE] [--profile NAME] [--force] [--jobs N] [--copy-inputs] "
+            "[--no-figure]  (replay --help)")
+        return EXIT_USAGE
+    except ConfigurationError as exc:
+        err(f"invalid configuration: {exc.field}: {exc.reason}")
+        return EXIT_USAGE
+    try:
+        bags = discover_bags(args.bags)
+    except BagError as exc:
+        err(str(exc))
+        return EXIT_UNUSABLE
+    out_dir = Path(args.out)
+    stems = _unique_stems(bags)
+    figure = not args.no_figure
+    if not args.force:
+        existing = [str(p) for stem in stems for p in output_paths(out_dir, stem, figure).values()
+                    if p.exists()]
+        if len(bags) > 1:
+            existing += [str(out_dir / n) for n in ("summary.csv", "summary.txt")
+                         if (out_dir / n).exists()]
+        if existing:
+            err("outputs exist already (use --force to replace them): " + ", ".join(existing))
+            return EXIT_OUTPUT
+    jobs = [Job(str(b), s, str(out_dir), overrides, ros, args.profile, args.force,
+                args.copy_inputs, figure, args.all_figures, args.csv_detail)
+            for b, s in zip(bags, stems)]
+    results: list[BagResult] = []
+    try:
+        if args.jobs > 1 and len(jobs) > 1:
+            import multiprocessing
+            ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux")
+                                              else "spawn")
+            with ctx.Pool(min(args.jobs, len(jobs))) as pool:
+                for res in pool.imap(replay_bag, jobs):     # input order, whatever finishes first
+                    _print_result(res, args.quiet, stdout, stderr)
+                    results.append(res)
+        else:
+            for job in jobs:
+                res = replay_bag(job)
+                _print_result(res, args.quiet, stdout, stderr)
+                results.append(res)
+    except KeyboardInterrupt:
+        err("interrupted; outputs of unfinished bags were discarded")
+        return EXIT_INTERRUPTED
+    trials = [t for r in results for t in r.trials]
+    code = max((r.code for r in results), default=EXIT_OK)
+    if trials:
+        print("", file=stdout)
+        print(format_table(trials), file=stdout)
+    if len(results) > 1:
+        try:
+            csv_out = AtomicFile(out_dir / "summary.csv", force=args.force)
+            write_csv(csv_out.f, trials)
+            txt_out = AtomicFile(out_dir / "summary.txt", force=args.force)
+            txt_out.f.write((format_table(trials) if trials else "no trials") + "\n")
+            csv_out.commit()
+            txt_out.commit()
+            if not args.quiet:
+                print(f"\nsummary of {len(results)} bags: {out_dir / 'summary.csv'}, "
+                      f"{out_dir / 'summary.txt'}", file=stdout)
+        except OutputError as exc:
+            err(str(exc))
+            code = max(code, EXIT_OUTPUT)
+    return code
+
+
+def _print_result(res: BagResult, quiet: bool, stdout, stderr) -> None:
+    stream = stderr if res.code not in (EXIT_OK,) else stdout
+    lines = res.lines if not quiet or res.code != EXIT_OK else []
+    for line in lines:
+        print(line, file=stream)
+    if res.outputs and not quiet:
+        print("  wrote " + ", ".join(res.outputs), file=stdout)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Console entry point ``replay``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return run(args)
+    except KeyboardInterrupt:
+        print(f"{_PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception:  # a bug, not a user error: say so, with the traceback
+        print(f"{_PROG}: internal error (please report it with the traceback below)",
+              file=sys.stderr)
+        traceback.print_exc()
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

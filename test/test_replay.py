@@ -1,0 +1,365 @@
+"""replay: outputs, bit-identical numbers (vs Monitor fed from the bag, vs the node's callbacks),
+the output bag, the summary, configuration from the node's command line."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from mos_monitor import replay
+from mos_monitor.model import MODELS
+from mos_monitor.monitor import Monitor
+from mos_monitor.settings import build_settings, load_params_file
+
+from test_replay_bags import REPO, TS, sha256, write_trial_bag
+
+CONFIG = REPO / "config" / "mos_monitor.yaml"
+MANDATED = ["stamp_ns", "t_trial_s"] + [
+    f"{m}_{c}" for m in MODELS
+    for c in ("margin_forward", "margin_backward", "margin_min", "step_predicted")]
+
+
+def run(*args, **kw) -> tuple[int, str]:
+    buf = io.StringIO()
+    code = replay.run([str(a) for a in args], stdout=buf, stderr=buf)
+    return code, buf.getvalue()
+
+
+def read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], [dict(zip(rows[0], r)) for r in rows[1:]]
+
+
+def bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def reference_samples(bag: Path, overrides: dict | None = None, com="/com", platform="/platform",
+                      trigger="/trial_start"):
+    """Monitor fed from rosbags' own reader and deserializer (independent of bagread/cdr)."""
+    values = load_params_file(CONFIG)
+    values.update(overrides or {})
+    monitor = Monitor(build_settings(values))
+    out = []
+    with AnyReader([bag], default_typestore=TS) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == trigger:
+                monitor.on_trial_start(msg.stamp.sec * 10**9 + msg.stamp.nanosec, msg.frame_id)
+                continue
+            if conn.topic not in (com, platform):
+                continue
+            h = msg.header
+            stamp = h.stamp.sec * 10**9 + h.stamp.nanosec
+            p, v = msg.pose.pose.position, msg.twist.twist.linear
+            if conn.topic == platform:
+                monitor.on_platform(stamp, h.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z))
+            else:
+                s = monitor.on_com(stamp, h.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z))
+                if s is not None:
+                    out.append(s)
+    return out
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("replay_bags")
+    return {
+        "small": write_trial_bag(root / "small_backward", "small_backward", trials=2,
+                                 trial_s=6.0),
+        "large": write_trial_bag(root / "large_backward", "large_backward", step_at=0.42 + 2.0),
+    }
+
+
+@pytest.fixture(scope="module")
+def replayed(bags, tmp_path_factory):
+    out = tmp_path_factory.mktemp("replay_out")
+    before = sha256(bags["small"])
+    code, text = run(bags["small"], "-o", out)
+    assert code == 0, text
+    assert sha256(bags["small"]) == before          # the input is never modified
+    return out, text
+
+
+def test_outputs_and_columns(replayed):
+    out, text = replayed
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["small_backward.csv", "small_backward.png", "small_backward_mos",
+                     "small_backward_summary.csv", "small_backward_summary.txt"]
+    assert (out / "small_backward.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    header, rows = read_csv(out / "small_backward.csv")
+    assert header[:len(MANDATED)] == MANDATED
+    assert header[len(MANDATED):] == ["com_pos_sagittal", "com_vel_sagittal", "trial"]
+    assert "Hof" in text and "small_backward #1" in text and "small_backward #2" in text
+
+
+def test_csv_is_bit_identical_to_monitor(bags, replayed):
+    out, _ = replayed
+    _, rows = read_csv(out / "small_backward.csv")
+    ref = reference_samples(bags["small"])
+    assert len(rows) == len(ref) > 1000
+    for row, s in zip(rows, ref):
+        assert int(row["stamp_ns"]) == s.stamp_ns
+        if s.t_trial is None:
+            assert row["t_trial_s"] == ""
+        else:
+            assert bits(float(row["t_trial_s"])) == bits(s.t_trial)
+        for k, m in enumerate(MODELS):
+            mm = s.margins[k]
+            assert bits(float(row[f"{m}_margin_forward"])) == bits(mm.axes[0].plus)
+            assert bits(float(row[f"{m}_margin_backward"])) == bits(mm.axes[0].minus)
+            assert bits(float(row[f"{m}_margin_min"])) == bits(mm.min)
+            assert row[f"{m}_step_predicted"] == ("1" if s.step[k] else "0")
+        assert bits(float(row["com_pos_sagittal"])) == bits(s.position[0])
+    assert {r["trial"] for r in rows} == {"0", "1", "2"}
+
+
+def output_bag(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    with AnyReader([path], default_typestore=TS) as reader:
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.msgtype == "std_msgs/msg/Float64":
+                value = msg.data
+            elif conn.msgtype == "std_msgs/msg/Bool":
+                value = msg.data
+            elif conn.msgtype == "geometry_msgs/msg/PointStamped":
+                value = (msg.header.frame_id, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                         msg.point.x, msg.point.y, msg.point.z)
+            elif conn.msgtype == "geometry_msgs/msg/PolygonStamped":
+                value = (msg.header.frame_id, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                         tuple((p.x, p.y, p.z) for p in msg.polygon.points))
+            else:                                   # an input copied through
+                value = bytes(raw)
+            out.setdefault(conn.topic, []).append((t, value))
+    return out
+
+
+def test_output_bag_topics_and_values(bags, replayed):
+    out, _ = replayed
+    got = output_bag(out / "small_backward_mos")
+    base = "/mos_monitor"
+    expected = {f"{base}/margin/forward", f"{base}/margin/backward", f"{base}/margin/min",
+                f"{base}/step_predicted", f"{base}/xcom", f"{base}/bos"}
+    for m in MODELS:
+        expected |= {f"{base}/{m}/margin/forward", f"{base}/{m}/margin/backward",
+                     f"{base}/{m}/margin/min", f"{base}/{m}/step_predicted"}
+    assert set(got) == expected
+    ref = reference_samples(bags["small"])
+    primary = MODELS.index("nsh")
+    for topic, msgs in got.items():
+        assert len(msgs) == len(ref)
+        assert [t for t, _ in msgs] == [s.stamp_ns for s in ref]     # log time = CoM stamp
+    for (_, v), s in zip(got[f"{base}/margin/forward"], ref):
+        assert bits(v) == bits(s.margins[primary].axes[0].plus)
+    for m_i, m in enumerate(MODELS):
+        for (_, v), s in zip(got[f"{base}/{m}/margin/min"], ref):
+            assert bits(v) == bits(s.margins[m_i].min)
+        for (_, v), s in zip(got[f"{base}/{m}/step_predicted"], ref):
+            assert v is s.step[m_i]
+    for (_, (frame, stamp, x, y, z)), s in zip(got[f"{base}/xcom"], ref):
+        assert frame == "bos" and stamp == s.stamp_ns
+        assert bits(x) == bits(s.margins[primary].axes[0].xcom) and y == z == 0.0
+    for (_, (frame, stamp, pts)), s in zip(got[f"{base}/bos"], ref):
+        a = s.margins[primary].axes[0]
+        f32 = lambda x: float(np.float32(x))  # noqa: E731 - Point32 holds float32
+        assert frame == "bos" and stamp == s.stamp_ns
+        assert pts == ((f32(a.bos_upper), f32(0.15), 0.0), (f32(a.bos_upper), f32(-0.15), 0.0),
+                       (f32(a.bos_lower), f32(-0.15), 0.0), (f32(a.bos_lower), f32(0.15), 0.0))
+    assert (out / "small_backward_mos" / "metadata.yaml").exists()
+
+
+def test_fast_packer_is_used_and_equals_the_slow_path(bags, tmp_path):
+    settings_overrides = load_params_file(CONFIG)
+    results = {}
+    for fast in (True, False):
+        job = replay.Job(str(bags["large"]), "x", str(tmp_path / str(fast)), settings_overrides,
+                         replay.RosArgs(), None, False, False, False, False, fast_writer=fast)
+        res = replay.replay_bag(job)
+        assert res.code == 0, res.lines
+        assert any("fast packer" in line for line in res.lines) is (not fast)
+        results[fast] = output_bag(tmp_path / str(fast) / "x_mos")
+    assert results[True] == results[False]
+
+
+def test_summary_window_and_step(bags, tmp_path):
+    code, text = run(bags["large"], "-o", tmp_path, "--no-figure")
+    assert code == 0, text
+    with open(tmp_path / "large_backward_summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 1
+    r = rows[0]
+    assert r["profile"] == "large_backward" and r["observed_step"] == "1"
+    assert r["window_end"] == "observed step"
+    assert float(r["window_start_s"]) == 2.0
+    assert math.isclose(float(r["window_end_s"]), 2.42, abs_tol=1e-9)
+    # the summary's minimum is the CSV's minimum over the window
+    _, samples = read_csv(tmp_path / "large_backward.csv")
+    for m in MODELS:
+        window = [float(s[f"{m}_margin_min"]) for s in samples if s["t_trial_s"]
+                  and 2.0 <= float(s["t_trial_s"]) <= 2.42]
+        assert float(r[f"{m}_xi_min_m"]) == min(window)
+        predicted = any(s[f"{m}_step_predicted"] == "1" for s in samples if s["t_trial_s"]
+                        and 2.0 <= float(s["t_trial_s"]) <= 2.42)
+        assert r[f"{m}_step_predicted"] == ("1" if predicted else "0")
+    assert float(r["t_peak_velocity_s"]) == 2.3
+    assert math.isclose(float(r["peak_velocity_mps"]), 0.9, rel_tol=1e-12)
+    near = min(samples, key=lambda s: abs(float(s["t_trial_s"] or "nan") - 2.3)
+               if s["t_trial_s"] else math.inf)
+    assert r["nsh_xi_at_peak_velocity_m"] == repr(float(near["nsh_margin_min"]))
+    assert (tmp_path / "large_backward_summary.txt").read_text().count("large_backward #1") == 1
+
+
+def test_ros_args_remap_and_params(tmp_path):
+    bag = write_trial_bag(tmp_path / "mocap", "small_forward", com_topic="/mocap/com",
+                          trial_s=4.0)
+    params = tmp_path / "lab.yaml"
+    params.write_text("mos_monitor:\n  ros__parameters:\n    model: sh\n    subject:\n"
+                      "      height: 1.80\n")
+    code, text = run(bag, "-o", tmp_path / "a", "--no-figure")
+    assert code == replay.EXIT_UNUSABLE and "no topic /com" in text and "/mocap/com" in text
+    code, text = run(bag, "-o", tmp_path / "b", "--no-figure", "--ros-args", "--params-file",
+                     params, "-r", "com:=/mocap/com", "-p", "compare_models:=false", "--")
+    assert code == 0, text
+    got = output_bag(tmp_path / "b" / "mocap_mos")
+    assert "/mos_monitor/sh/margin/min" not in got             # compare_models false
+    ref = reference_samples(bag, {"model": "sh", "subject.height": 1.80,
+                                  "compare_models": False}, com="/mocap/com")
+    assert [bits(v) for _, v in got["/mos_monitor/margin/min"]] == \
+        [bits(s.margins[MODELS.index("sh")].min) for s in ref]
+    # the replay's own options do the same
+    code, text = run(bag, "-o", tmp_path / "c", "--no-figure", "--params-file", params,
+                     "-r", "com:=/mocap/com", "-p", "compare_models:=false")
+    assert code == 0, text
+    assert (tmp_path / "c" / "mocap.csv").read_bytes() == (tmp_path / "b" / "mocap.csv").read_bytes()
+
+
+def test_output_topic_remap_and_namespace(bags, tmp_path):
+    code, text = run(bags["large"], "-o", tmp_path, "--no-figure", "--ros-args", "-r",
+                     "__ns:=/lab", "-r", "~/margin/min:=/primary_min", "-r", "com:=/com",
+                     "-r", "platform:=/platform", "-r", "trial_start:=/trial_start",
+                     "-r", "/sim/step:=/sim/step")
+    assert code == 0, text
+    topics = set(output_bag(tmp_path / "large_backward_mos"))
+    assert "/primary_min" in topics and "/lab/mos_monitor/margin/forward" in topics
+
+
+def test_frontal_axis_and_copy_inputs(tmp_path):
+    bag = write_trial_bag(tmp_path / "left", "large_left", trial_s=5.0)
+    code, text = run(bag, "-o", tmp_path / "o", "--no-figure", "--copy-inputs", "--csv-detail",
+                     "-p", "axes.enabled:=[sagittal, frontal]")
+    assert code == 0, text
+    header, rows = read_csv(tmp_path / "o" / "left.csv")
+    for m in MODELS:
+        for c in ("margin_forward", "margin_backward", "margin_left", "margin_right",
+                  "margin_min", "step_predicted", "xcom_frontal", "bos_left", "bos_right"):
+            assert f"{m}_{c}" in header
+    assert header.index("hof_margin_left") < header.index("hof_margin_min") < \
+        header.index("nsh_margin_forward")
+    got = output_bag(tmp_path / "o" / "left_mos")
+    assert {"/mos_monitor/margin/left", "/mos_monitor/margin/right", "/com", "/platform",
+            "/trial_start"} <= set(got)
+    with AnyReader([bag], default_typestore=TS) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        first_com = next(raw for c, _, raw in reader.messages() if c.topic == "/com")
+    assert {t: len(got[t]) for t in counts} == counts
+    for (_, (frame, _, x, y, _)), row in zip(got["/mos_monitor/xcom"], rows):
+        assert bits(y) == bits(float(row["nsh_xcom_frontal"]))
+    assert first_com is not None
+
+
+def test_point_com_input(tmp_path):
+    bag = write_trial_bag(tmp_path / "pt", "small_backward", trial_s=4.0,
+                          com_type="geometry_msgs/msg/PointStamped")
+    code, text = run(bag, "-o", tmp_path / "o", "--no-figure", "-p", "com.msg_type:=point")
+    assert code == 0, text
+    assert "com_velocity_warmup" in text       # the first sample cannot have a velocity
+    code, text = run(bag, "-o", tmp_path / "p", "--no-figure")
+    assert code == replay.EXIT_UNUSABLE and "nav_msgs/msg/Odometry" in text
+
+
+def test_profile_override_and_platform_onset(tmp_path):
+    no_trigger = write_trial_bag(tmp_path / "nt", "small_backward", trigger_topic=None,
+                                 trial_s=5.0)
+    code, text = run(no_trigger, "-o", tmp_path / "a", "--no-figure")
+    assert code == replay.EXIT_UNUSABLE and "no trigger" in text
+    assert "Traceback" not in text
+    code, text = run(no_trigger, "-o", tmp_path / "b", "--no-figure", "--profile",
+                     "small_backward", "-p", "onset.source:=platform")
+    assert code == 0, text
+    with open(tmp_path / "b" / "nt_summary.csv", newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["profile"] == "small_backward"
+    # the detected onset places time zero within a sample of the true trigger
+    from test_replay_bags import T0
+    assert abs(int(row["trigger_stamp_ns"]) - (T0 + 1_000_000_000)) <= 20_000_000
+    unnamed = write_trial_bag(tmp_path / "un", "small_backward", trigger_name="wrong_name",
+                              trial_s=4.0)
+    code, text = run(unnamed, "-o", tmp_path / "c", "--no-figure")
+    assert code == 0 and "unknown profile 'wrong_name'" in text
+    code, text = run(unnamed, "-o", tmp_path / "d", "--no-figure", "--profile",
+                     "small_backward")
+    assert code == 0 and "unknown profile" not in text
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--bogus"], "unrecognized arguments"),
+    (["--profile", "no_such_profile"], "unknown profile"),
+    (["-p", "model:=fancy"], "model"),
+    (["-p", "subject.mass:=-3.0"], "subject.mass"),
+    (["--jobs", "0"], "--jobs"),
+    (["--ros-args", "-x"], "unknown ROS argument"),
+    (["--params-file", "/nonexistent.yaml"], "cannot read"),
+])
+def test_usage_errors(bags, tmp_path, args, match):
+    code, text = run(bags["large"], "-o", tmp_path, *args)
+    assert code == replay.EXIT_USAGE, text
+    assert match in text and "Traceback" not in text
+    assert not (tmp_path / "large_backward.csv").exists()
+
+
+def test_existing_outputs_need_force(bags, tmp_path):
+    code, _ = run(bags["large"], "-o", tmp_path, "--no-figure")
+    assert code == 0
+    before = (tmp_path / "large_backward.csv").read_bytes()
+    (tmp_path / "large_backward.csv").write_text("mine")
+    code, text = run(bags["large"], "-o", tmp_path, "--no-figure")
+    assert code == replay.EXIT_OUTPUT and "--force" in text
+    assert (tmp_path / "large_backward.csv").read_text() == "mine"
+    code, text = run(bags["large"], "-o", tmp_path, "--no-figure", "--force")
+    assert code == 0, text
+    assert (tmp_path / "large_backward.csv").read_bytes() == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp files
+
+
+def test_folder_of_bags_in_parallel(bags, tmp_path):
+    folder = bags["small"].parent
+    code1, text1 = run(folder, "-o", tmp_path / "one", "--no-figure")
+    code2, text2 = run(folder, "-o", tmp_path / "two", "--no-figure", "--jobs", "2")
+    assert code1 == code2 == 0
+    s1 = (tmp_path / "one" / "summary.csv").read_text()
+    assert s1 == (tmp_path / "two" / "summary.csv").read_text()
+    assert [line.split(",")[0] for line in s1.splitlines()[1:]] == \
+        ["large_backward", "small_backward", "small_backward"]
+    for name in ("large_backward.csv", "small_backward.csv"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    table = (tmp_path / "one" / "summary.txt").read_text()
+    assert "mean ± SD" in table and table.index("large_backward #1") < table.index(
+        "small_backward #1")
+
+
+def test_crash_leaves_no_complete_looking_output(bags, tmp_path, monkeypatch):
+    def boom(self, *args):
+        raise RuntimeError("simulated crash")
+    monkeypatch.setattr(replay.OutputBag, "add_batch", boom)
+    code = replay.main([str(bags["large"]), "-o", str(tmp_path), "--no-figure"])
+    assert code == replay.EXIT_INTERNAL
+    assert list(tmp_path.iterdir()) == []
