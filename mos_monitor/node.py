@@ -374,6 +374,9 @@ class MonitorNode(Node):
                 self.monitor.arm(changes["profile"])  # validates; the last step that may fail
         except ConfigurationError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # noqa: BLE001 - a parameter request must not end the node
+            return SetParametersResult(successful=False,
+                                       reason=f"{type(exc).__name__}: {exc}")
         if "model" in changes:
             self._primary = MODELS.index(changes["model"])
             self.monitor.set_primary(changes["model"])
@@ -428,6 +431,7 @@ class MonitorNode(Node):
         self.monitor.on_bos_markers(_stamp_ns(msg.header.stamp), msg.header.frame_id,
                                     [(q.x, q.y, q.z) for q in msg.polygon.points])
 
+    @_guarded
     def _on_clock_jump(self, jump: TimeJump) -> None:
         change = getattr(jump.clock_change, "name", str(jump.clock_change))
         if jump.delta.nanoseconds < 0:
