@@ -909,11 +909,17 @@ def _replay(job: Job, result: BagResult) -> None:
         if lost:
             result.lines.extend("  " + line for line in report.summary().splitlines())
             for topic, n in bad.items():
-                result.lines.append(f"  {topic}: {n} messages could not be decoded (skipped)")
+                result.lines.append(f"  {topic}: {n} message{'s' if n != 1 else ''} could not "
+                                    "be decoded (skipped)")
         if result.computed == 0:
             for w in writers:
                 w.abort()
             raise InputError("no CoM sample could be computed" + _fault_text(stats["monitor"]))
+        if lost:
+            for trial in result.trials:
+                note = "input salvaged: see the replay's report"
+                trial.note = f"{trial.note}; {note}" if trial.note else note
+            _rewrite_summaries(writers, result.trials)
         outputs = [w.close() if isinstance(w, OutputBag) else w.commit() for w in writers]
         result.outputs.extend(str(p) for p in outputs)
         if lost:
@@ -928,6 +934,19 @@ def _replay(job: Job, result: BagResult) -> None:
     if not out.fast:
         result.lines.append("  note: output bag written message by message (the fast packer "
                             "could not attach to this rosbags version)")
+
+
+def _rewrite_summaries(writers: list, trials: list[TrialResult]) -> None:
+    """Write the (not yet committed) per-bag summary files again, e.g. with notes added."""
+    for w in writers:
+        if isinstance(w, AtomicFile) and w.path.name.endswith("_summary.csv"):
+            w.f.seek(0)
+            w.f.truncate()
+            write_csv(w.f, trials)
+        elif isinstance(w, AtomicFile) and w.path.name.endswith("_summary.txt"):
+            w.f.seek(0)
+            w.f.truncate()
+            w.f.write(format_table(trials) + "\n")
 
 
 def _render(fig: "_Figure", path: Path, res: TrialResult, stem: str):

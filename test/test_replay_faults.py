@@ -1,0 +1,216 @@
+"""replay on damaged and unusable inputs: salvage with exit 3 and a report, exit 4 with a clear
+message naming the problem, never a traceback, inputs never modified."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mcap.reader import NonSeekingReader
+
+from mos_monitor import cdr, replay
+from mos_monitor.monitor import Monitor
+from mos_monitor.settings import build_settings, load_params_file
+
+from test_replay_bags import REPO, mcap_file, sha256, write_trial_bag
+
+
+def run(*args) -> tuple[int, str]:
+    buf = io.StringIO()
+    code = replay.run([str(a) for a in args], stdout=buf, stderr=buf)
+    return code, buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    return write_trial_bag(tmp_path_factory.mktemp("faults") / "trial", "small_backward",
+                           trials=2, trial_s=6.0)
+
+
+@pytest.fixture(scope="module")
+def zbag(tmp_path_factory) -> Path:
+    return write_trial_bag(tmp_path_factory.mktemp("faults_z") / "ztrial", "large_forward",
+                           trials=3, trial_s=6.0, compression=True)
+
+
+def salvaged_reference(path: Path) -> list[tuple[int, str]]:
+    """(stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader over
+    every complete chunk, in log-time order, through a Monitor."""
+    msgs = []
+    with open(path, "rb") as f:
+        try:
+            for _, ch, m in NonSeekingReader(f).iter_messages(log_time_order=False):
+                msgs.append((m.log_time, ch.topic, bytes(m.data)))
+        except Exception:
+            pass
+    msgs.sort(key=lambda x: x[0])
+    monitor = Monitor(build_settings(load_params_file(REPO / "config" / "mos_monitor.yaml")))
+    out = []
+    for _, topic, raw in msgs:
+        if topic == "/trial_start":
+            monitor.on_trial_start(*cdr.decode_header(raw))
+        elif topic == "/platform":
+            monitor.on_platform(*cdr.decode_odometry(raw))
+        elif topic == "/com":
+            s = monitor.on_com(*cdr.decode_odometry(raw))
+            if s is not None:
+                out.append((s.stamp_ns, repr(s.margins[1].min)))
+    return out
+
+
+def test_truncated_at_70_percent(bag, tmp_path):
+    data = mcap_file(bag).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    before = sha256(cut)
+    code, text = run(cut, "-o", tmp_path / "out")
+    assert code == replay.EXIT_SALVAGED, text
+    assert "Traceback" not in text
+    assert "stopped at byte" in text and "last good log time" in text
+    assert "/com:" in text and "/platform:" in text          # messages per topic
+    assert sha256(cut) == before
+    out = tmp_path / "out"
+    with open(out / "cut.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    ref = salvaged_reference(cut)
+    assert len(rows) == len(ref) > 500
+    assert [(int(r["stamp_ns"]), repr(float(r["nsh_margin_min"]))) for r in rows] == ref
+    assert (out / "cut_mos" / "metadata.yaml").exists() and (out / "cut.png").exists()
+    with open(out / "cut_summary.csv", newline="") as f:
+        summary = list(csv.DictReader(f))
+    assert summary and all("salvaged" in r["note"] for r in summary)
+
+
+def chunk_offsets(data: bytes) -> list[int]:
+    """Byte offsets of the chunk records of an MCAP file (walking the data section)."""
+    out, p = [], 8
+    while p + 9 <= len(data):
+        op, length = data[p], int.from_bytes(data[p + 1:p + 9], "little")
+        if op == 0x06:
+            out.append(p)
+        if op in (0x0F, 0x02) or length <= 0:
+            break
+        p += 9 + length
+    return out
+
+
+def test_flipped_bytes_in_the_middle_of_a_compressed_bag(zbag, tmp_path):
+    data = bytearray(mcap_file(zbag).read_bytes())
+    middle = len(data) // 2
+    for i in range(middle, middle + 64):
+        data[i] ^= 0xFF
+    bad = tmp_path / "flipped.mcap"
+    bad.write_bytes(bytes(data))
+    before = sha256(bad)
+    code, text = run(bad, "-o", tmp_path / "out", "--no-figure")
+    # zstd without a content checksum may decode damaged bytes into damaged messages: then
+    # they are counted (undecodable, or rejected by the Monitor with the reason), never silent
+    assert code == replay.EXIT_SALVAGED, text
+    assert ("lost" in text or "could not be decoded" in text) and "Traceback" not in text
+    assert sha256(bad) == before
+    assert (tmp_path / "out" / "flipped.csv").exists()
+
+
+def test_undecompressable_chunk_is_skipped(zbag, tmp_path):
+    data = bytearray(mcap_file(zbag).read_bytes())
+    chunks = chunk_offsets(bytes(data))
+    assert len(chunks) >= 2
+    second = chunks[1]
+    comp_len = int.from_bytes(data[second + 37:second + 41], "little")
+    start = second + 41 + comp_len + 8          # the compressed bytes: a zstd frame
+    data[start:start + 4] = b"\x00\x00\x00\x00"  # its magic number
+    bad = tmp_path / "chunk.mcap"
+    bad.write_bytes(bytes(data))
+    code, text = run(bad, "-o", tmp_path / "out", "--no-figure")
+    assert code == replay.EXIT_SALVAGED, text
+    assert f"chunk at byte {second}" in text and "cannot decompress" in text
+    assert "of 1900" in text                     # /com: read N of 1900
+
+
+def test_flipped_bytes_uncompressed(bag, tmp_path):
+    """Without compression or CRCs a flip inside message data cannot be seen by the container;
+    whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3."""
+    for k, where in enumerate((0.3, 0.5, 0.8)):
+        data = bytearray(mcap_file(bag).read_bytes())
+        pos = int(len(data) * where)
+        for i in range(pos, pos + 40):
+            data[i] ^= 0x5A
+        bad = tmp_path / f"flip{k}.mcap"
+        bad.write_bytes(bytes(data))
+        code, text = run(bad, "-o", tmp_path / f"out{k}", "--no-figure")
+        assert code in (replay.EXIT_OK, replay.EXIT_SALVAGED), text
+        assert "Traceback" not in text
+
+
+@pytest.mark.parametrize("content, match", [
+    (b"", "empty"),
+    (b"hello, I am a text file\n" * 50, "not an MCAP"),
+])
+def test_unusable_files(tmp_path, content, match):
+    path = tmp_path / "x.mcap"
+    path.write_bytes(content)
+    code, text = run(path, "-o", tmp_path / "out")
+    assert code == replay.EXIT_UNUSABLE and match in text and "Traceback" not in text
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_missing_input(tmp_path):
+    code, text = run(tmp_path / "nope", "-o", tmp_path / "out")
+    assert code == replay.EXIT_UNUSABLE and "no such file" in text
+
+
+def test_missing_topic(tmp_path):
+    bag = write_trial_bag(tmp_path / "np", "small_backward", platform_topic="/stage",
+                          trial_s=3.0)
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    assert code == replay.EXIT_UNUSABLE
+    assert "no topic /platform" in text and "/stage" in text and "-r platform:=" in text
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure", "-r", "platform:=/stage")
+    assert code == 0, text
+
+
+def test_wrong_type(tmp_path):
+    bag = write_trial_bag(tmp_path / "wt", "small_backward", trial_s=3.0, com_topic="/c",
+                          extra=[("/com", "std_msgs/msg/Header", 10**18,
+                                  cdr.encode_header(10**18, "x"))])
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    assert code == replay.EXIT_UNUSABLE
+    assert "topic /com (com) has type std_msgs/msg/Header, expected nav_msgs/msg/Odometry" in text
+
+
+def test_no_computable_sample(tmp_path):
+    bag = write_trial_bag(tmp_path / "fr", "small_backward", trial_s=3.0, frame="odom")
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    assert code == replay.EXIT_UNUSABLE
+    assert "no CoM sample could be computed" in text and "com_frame" in text and "'odom'" in text
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure", "-p", "lab_frame:=odom")
+    assert code == 0, text
+
+
+def test_undecodable_messages_are_counted(tmp_path):
+    bag = write_trial_bag(tmp_path / "ud", "small_backward", trial_s=3.0,
+                          extra=[("/com", "nav_msgs/msg/Odometry", 10**18 + k, b"\x00\x01\x00\x00junk")
+                                 for k in range(3)])
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    assert code == replay.EXIT_SALVAGED, text
+    assert "/com: 3 messages could not be decoded" in text
+
+
+def test_command_line_never_prints_a_traceback(tmp_path):
+    path = tmp_path / "notabag.mcap"
+    path.write_text("nothing here")
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    for args, code in ((["-m", "mos_monitor.replay", str(path), "-o", str(tmp_path / "o")], 4),
+                       (["-m", "mos_monitor.replay", "--frobnicate", str(path)], 2),
+                       (["-m", "mos_monitor.replay"], 2)):
+        res = subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
+                             cwd=tmp_path, timeout=60)
+        assert res.returncode == code, res.stderr
+        assert "Traceback" not in res.stderr + res.stdout
+        assert res.stderr.strip()

@@ -1,0 +1,130 @@
+"""One core, two drivers: the same bag through replay and through the live node's callbacks
+(in this process, no DDS) gives bit-identical margins on every output topic.
+
+The node is driven exactly as its executor would drive it: for each bag message in log-time
+order, the callback of the node's own subscription on that topic, given raw bytes if the
+subscription is raw and a deserialized message otherwise. Its publishers are replaced by
+recorders.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+from mos_monitor import replay  # noqa: E402
+from mos_monitor.bagread import open_bag  # noqa: E402
+from mos_monitor.settings import load_params_file  # noqa: E402
+
+from test_replay_bags import REPO, TS, write_trial_bag  # noqa: E402
+
+node_module = pytest.importorskip("mos_monitor.node")
+pytestmark = pytest.mark.ros
+
+
+def bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def snapshot(msg):
+    """The published values of a (reused, mutable) message object, as they go on the wire
+    (serialized now: Point32 coordinates become float32 there)."""
+    msg = deserialize_message(serialize_message(msg), type(msg))
+    name = type(msg).__name__
+    if name in ("Float64", "Bool"):
+        return msg.data
+    if name == "PointStamped":
+        h = msg.header
+        return (h.frame_id, h.stamp.sec * 10**9 + h.stamp.nanosec, msg.point.x, msg.point.y,
+                msg.point.z)
+    if name == "PolygonStamped":
+        h = msg.header
+        return (h.frame_id, h.stamp.sec * 10**9 + h.stamp.nanosec,
+                tuple((p.x, p.y, p.z) for p in msg.polygon.points))
+    return None
+
+
+def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
+    if not rclpy.ok():
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    params = [Parameter(k, value=v) for k, v in overrides.items() if k != "use_sim_time"]
+    node = node_module.MonitorNode(parameter_overrides=params)
+    try:
+        sent: dict[str, list] = {}
+        for pub in node.publishers:
+            topic = pub.topic_name
+            if topic.startswith("/mos_monitor/"):
+                sent[topic] = []
+                pub.publish = (lambda store: lambda msg: store.append(snapshot(msg)))(sent[topic])
+        subs = {s.topic_name: s for s in node.subscriptions}
+        with open_bag(bag) as b:
+            for topic, msgtype, _, raw in b.messages():
+                sub = subs.get(topic)
+                if sub is None:
+                    continue
+                sub.callback(raw if sub.raw else deserialize_message(raw, sub.msg_type))
+        assert node.internal_errors == 0, node.last_internal_error
+        return sent
+    finally:
+        node.destroy_node()
+
+
+def replay_outputs(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    with AnyReader([path], default_typestore=TS) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.msgtype in ("std_msgs/msg/Float64", "std_msgs/msg/Bool"):
+                value = msg.data
+            elif conn.msgtype == "geometry_msgs/msg/PointStamped":
+                h = msg.header
+                value = (h.frame_id, h.stamp.sec * 10**9 + h.stamp.nanosec, msg.point.x,
+                         msg.point.y, msg.point.z)
+            else:
+                h = msg.header
+                value = (h.frame_id, h.stamp.sec * 10**9 + h.stamp.nanosec,
+                         tuple((p.x, p.y, p.z) for p in msg.polygon.points))
+            out.setdefault(conn.topic, []).append(value)
+    return out
+
+
+def same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return bits(a) == bits(b)
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+@pytest.mark.parametrize("profile, extra", [
+    ("small_backward", {}),
+    ("large_left", {"axes.enabled": ["sagittal", "frontal"], "model": "sh"}),
+])
+def test_node_callbacks_equal_replay(tmp_path, profile, extra):
+    bag = write_trial_bag(tmp_path / profile, profile, trials=2, trial_s=5.0, step_at=2.4)
+    overrides = load_params_file(REPO / "config" / "mos_monitor.yaml")
+    overrides.update(extra)
+    overrides["profiles_file"] = str(REPO / "config" / "perturbations.yaml")
+    args = [str(bag), "-o", str(tmp_path / "out"), "--no-figure"]
+    for k, v in extra.items():
+        args += ["-p", f"{k}:={'[' + ', '.join(v) + ']' if isinstance(v, list) else v}"]
+    buf = io.StringIO()
+    assert replay.run(args, stdout=buf, stderr=buf) == 0, buf.getvalue()
+    got = replay_outputs(tmp_path / "out" / f"{profile}_mos")
+    node = drive_node(bag, overrides)
+    assert set(got) == {t for t, v in node.items() if v}
+    for topic, values in got.items():
+        assert len(node[topic]) == len(values), topic
+        bad = [k for k, (a, b) in enumerate(zip(values, node[topic])) if not same(a, b)]
+        assert not bad, (topic, bad[:3], values[bad[0]], node[topic][bad[0]])
+    assert replay.BOS_FRAME == node_module.BOS_FRAME
