@@ -164,7 +164,8 @@ class _VelocityEstimator:
 
 
 def _finite(values: Vector3) -> bool:
-    return all(math.isfinite(v) for v in values)
+    # map() instead of a generator: same result, half the cost (4 calls per CoM sample)
+    return all(map(math.isfinite, values))
 
 
 class Monitor:
