@@ -24,7 +24,6 @@ if "ROS_DOMAIN_ID" not in os.environ:
     # port numbers can collide with the ephemeral range.
     os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_LOCALHOST_ONLY", "0")
 
 
 @pytest.fixture(scope="session")
