@@ -497,6 +497,11 @@ class Bag:
         for info in self.topics.values():
             if info.count is not None:
                 report.expected[info.name] = info.count
+        if report.mode == "scan":
+            # what the recorder wrote, if its metadata.yaml survived: more than was readable
+            for topic, (_, count) in self._metadata_topics.items():
+                if isinstance(count, int) and count > report.expected.get(topic, 0):
+                    report.expected[topic] = count
         self._survey_state = (list(report.losses), report.stopped_at, report.stop_reason)
 
     def _add_topic(self, topic: str, msgtype: str, encoding: str, count: Optional[int]) -> None:
@@ -769,7 +774,8 @@ def _read_metadata(path: Path) -> tuple[Optional[str], list[str], dict]:
         info = data["rosbag2_bagfile_information"]
         storage = info.get("storage_identifier")
         files = list(info.get("relative_file_paths") or [])
-        topics = {t["topic_metadata"]["name"]: t["topic_metadata"].get("type", "")
+        topics = {t["topic_metadata"]["name"]: (t["topic_metadata"].get("type", ""),
+                                                 t.get("message_count"))
                   for t in info.get("topics_with_message_count") or []}
         return storage, files, topics
     except Exception:

@@ -169,11 +169,16 @@ def render(path: Path, *, title: str, profile: Optional[PerturbationProfile],
             [grid] + [np.array([b - 1e-9, b]) for b, _ in pulse_boundaries(profile, selection.axis)]))
         top.plot(grid, profile.axis(selection.axis).accel(grid), color="k", linewidth=1.4,
                  label=f"planned ({profile.name})")
+    previous, level = None, 0
     for tb, label in pulse_boundaries(profile, selection.axis):
         for ax in (top, bottom):
             ax.axvline(tb, color="0.5", linestyle=(0, (1, 3)), linewidth=0.8)
-        top.annotate(label, (tb, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -3),
-                     textcoords="offset points", ha="left", va="top", fontsize=8)
+        # labels of boundaries closer than ~10 % of the window go one line lower
+        level = level + 1 if previous is not None and tb - previous < 0.1 * (hi - lo) else 0
+        previous = tb
+        top.annotate(label, (tb, 1.0), xycoords=("data", "axes fraction"),
+                     xytext=(2, -3 - 10 * (level % 3)), textcoords="offset points", ha="left",
+                     va="top", fontsize=8)
     top.axhline(0.0, color="0.3", linewidth=0.6)
     top.set_ylabel(f"platform accel. {selection.axis}\n(m/s²)")
     top.legend(loc="lower right", fontsize=7, frameon=False)

@@ -78,6 +78,8 @@ POLYGON = "geometry_msgs/msg/PolygonStamped"
 BATCH = 2048
 #: Samples kept from before a trial's start, for its figure.
 RING = 2048
+#: Figures drawn at once in child processes (--all-figures on a long bag).
+MAX_FIGURE_CHILDREN = 2
 
 _PROG = "replay"
 
@@ -1016,6 +1018,9 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
             af = AtomicFile(out_dir / name, force=job.force, binary=True)
             writers.append(af)
             af.f.close()
+            running = [c for _, c in figures if c is not None and c.exitcode is None]
+            if len(running) >= MAX_FIGURE_CHILDREN:     # bounded: wait for the oldest
+                running[0].join()
             figures.append((name, _render(fig, af.tmp, res, job.stem)))
         state["tracker"] = state["figure"] = None
 
@@ -1032,6 +1037,14 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
             name, stamp = state["last_trigger"] or ("", 0)
             note = f"trigger names unknown profile {name!r}: margins suppressed"
             start = stamp
+        elif trial.profile is None:
+            note = "no profile armed (trigger without a name): static BoS (Δ = 0), NSh equals Hof"
+        else:
+            idle = [a for a, sch in trial.profile.axes.items()
+                    if not sch.is_empty and a not in settings.axes]
+            if idle:
+                note = (f"the profile moves the {' and '.join(idle)} axis, which is not enabled "
+                        "(axes.enabled): its margins are not computed")
         tracker = TrialTracker(job.stem, state["count"], start, trial.profile, primary, note,
                                min_index, step_index)
         for s in steps:
@@ -1139,8 +1152,8 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
                 undecodable[topic] += 1
                 continue
             steps.append(stamp)
-            if len(steps) > 10000:
-                del steps[:-1]
+            if len(steps) > 100:          # bounded: only recent steps can fall in a new trial
+                del steps[:-100]
             tracker = state["tracker"]
             if tracker is not None:
                 tracker.observe_step(stamp)
@@ -1339,8 +1352,10 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
 def _print_result(res: BagResult, quiet: bool, stdout, stderr) -> None:
     stream = stderr if res.code not in (EXIT_OK,) else stdout
     lines = res.lines if not quiet or res.code != EXIT_OK else []
+    stdout.flush()
     for line in lines:
         print(line, file=stream)
+    stream.flush()
     if res.outputs and not quiet:
         print("  wrote " + ", ".join(res.outputs), file=stdout)
 
