@@ -826,7 +826,7 @@ def _open_sqlite(path: Path) -> Bag:
         reader.open()
     except Exception as exc:
         raise BagError(f"{path}: cannot read this SQLite3 bag: {exc}") from None
-    bag = Bag(path, [Path(p) for p in reader.paths], "sqlite3", {})
+    bag = Bag(path, [path], "sqlite3", {})
     bag.report.mode = "sqlite3"
     bag._rosbags = reader
     for c in reader.connections:

@@ -537,6 +537,7 @@ class OutputBag:
         except (BagWriteError, OSError) as exc:
             raise OutputError(f"{path}: cannot write the output bag: {exc}") from None
         self.messages = messages
+        self.copy_topics = set(copy_topics)
         try:
             for m in messages:
                 self.bag.add_topic(m.topic, m.msgtype, transient_local=(m.kind == "bool"))
@@ -888,7 +889,17 @@ def _replay(job: Job, result: BagResult) -> None:
         if not report.complete:
             result.lines.append(f"{job.bag}: the input is damaged; salvaging:")
         messages = output_messages(settings, layout_for(settings, job.csv_detail), ros)
-        copy_topics = {t: i.msgtype for t, i in bag.topics.items()} if job.copy_inputs else {}
+        copy_topics = {}
+        if job.copy_inputs:
+            from .bagwrite import typestore
+            known = typestore().types
+            for t, info in sorted(bag.topics.items()):
+                if info.msgtype in known and info.encoding in ("cdr", ""):
+                    copy_topics[t] = info.msgtype
+                else:
+                    kind = info.msgtype or "no schema"
+                    result.lines.append(f"  --copy-inputs: not copying {t} ({kind}, "
+                                        f"{info.encoding}): not a ROS 2 Jazzy CDR type")
         for t in copy_topics:
             if t in {m.topic for m in messages}:
                 raise InputError(f"--copy-inputs: input topic {t} is also an output topic")
@@ -987,9 +998,8 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
     COM, PLATFORM, TRIGGER, MARKERS, STEP = 1, 2, 3, 4, 5
     kinds = {topics["com"]: COM, topics["platform"]: PLATFORM,
              topics["trial_start"]: TRIGGER, topics["bos_markers"]: MARKERS, step_topic: STEP}
-    read = set(kinds) & set(bag.topics)
-    if job.copy_inputs:
-        read = set(bag.topics)
+    copy_set = out.copy_topics
+    read = (set(kinds) & set(bag.topics)) | copy_set
     com_decode = cdr.decode_point_stamped if settings["com.msg_type"] == "point" else \
         cdr.decode_odometry
     point_input = settings["com.msg_type"] == "point"
@@ -1077,7 +1087,7 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
         b_packed.clear()
 
     for topic, _msgtype, log_time, raw in bag.messages(read):
-        if copy is not None:
+        if copy is not None and topic in copy_set:
             copy(topic, log_time, raw)
         kind = kinds.get(topic)
         if kind == COM:
@@ -1260,6 +1270,14 @@ def configuration(args: argparse.Namespace, ros: RosArgs) -> tuple[dict, Monitor
     return values, build_settings(values)
 
 
+def _inside(path: Path, directory: Path) -> bool:
+    try:
+        path.resolve().relative_to(directory.resolve())
+        return True
+    except ValueError:
+        return False
+
+
 def _unique_stems(bags: Sequence[Path]) -> list[str]:
     stems, seen = [], collections.Counter()
     for bag in bags:
@@ -1289,12 +1307,18 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
     except ConfigurationError as exc:
         err(f"invalid configuration: {exc.field}: {exc.reason}")
         return EXIT_USAGE
+    out_dir = Path(args.out)
     try:
-        bags = discover_bags(args.bags)
+        bags = []
+        for arg in args.bags:
+            found = discover_bags([arg])
+            if len(found) > 1 or found[0] != Path(arg):
+                # a folder: never take the outputs of an earlier run inside it for inputs
+                found = [b for b in found if not _inside(b, out_dir)]
+            bags.extend(found)
     except BagError as exc:
         err(str(exc))
         return EXIT_UNUSABLE
-    out_dir = Path(args.out)
     stems = _unique_stems(bags)
     figure = not args.no_figure
     if not args.force:

@@ -187,3 +187,16 @@ def test_missing_and_discovery(bag, tmp_path):
     assert discover_bags([folder]) == [folder / "a.mcap", folder / "b_trial"]
     with pytest.raises(BagError, match="no rosbag2 bag"):
         discover_bags([tmp_path / "many" / ".hidden.tmp-1"])
+
+
+def test_sqlite3_bag(tmp_path):
+    path = tmp_path / "db"
+    with Writer(path, version=9) as w:                  # rosbags' default storage: SQLite3
+        c = w.add_connection("/trial_start", "std_msgs/msg/Header", typestore=TS)
+        for i in range(5):
+            w.write(c, 100 + i, cdr.encode_header(100 + i, f"p{i}"))
+    with open_bag(path) as bag:
+        got = list(bag.messages())
+        assert bag.report.mode == "sqlite3" and bag.report.complete
+        assert bag.topics["/trial_start"].count == 5
+    assert [cdr.decode_header(raw)[1] for *_, raw in got] == [f"p{i}" for i in range(5)]

@@ -363,3 +363,36 @@ def test_crash_leaves_no_complete_looking_output(bags, tmp_path, monkeypatch):
     code = replay.main([str(bags["large"]), "-o", str(tmp_path), "--no-figure"])
     assert code == replay.EXIT_INTERNAL
     assert list(tmp_path.iterdir()) == []
+
+
+def test_copy_skips_unknown_types_and_outputs_are_not_inputs(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    folder = tmp_path / "session"
+    folder.mkdir()
+    bag = write_trial_bag(folder / "t1", "small_backward", trial_s=3.0)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg("int32 a", "lab_msgs/msg/Thing"))
+    other = folder / "t2"
+    with Writer(other, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+        for topic, msgtype, t, raw in _messages(bag):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=store)
+            w.write(conns[topic], t, raw)
+        thing = w.add_connection("/thing", "lab_msgs/msg/Thing", typestore=store)
+        w.write(thing, 10**18, b"\x00\x01\x00\x00\x07\x00\x00\x00")
+    code, text = run(folder, "-o", folder / "out", "--no-figure", "--copy-inputs")
+    assert code == 0, text
+    assert "not copying /thing (lab_msgs/msg/Thing" in text
+    assert "/com" in output_bag(folder / "out" / "t2_mos")
+    # a second run over the same folder must not take out/*_mos for inputs
+    code, text = run(folder, "-o", folder / "out", "--no-figure", "--force")
+    assert code == 0, text
+    assert "t1_mos:" not in text and not (folder / "out" / "t1_mos_mos").exists()
+
+
+def _messages(bag):
+    from mos_monitor.bagread import open_bag
+    with open_bag(bag) as b:
+        return list(b.messages())
