@@ -4,7 +4,7 @@ Synopsis::
 
     replay BAG [BAG ...] [-o DIR] [--params-file FILE] [-r NAME:=TOPIC ...] [-p NAME:=VALUE ...]
            [--profile NAME] [--force] [--jobs N] [--copy-inputs] [--no-figure] [--all-figures]
-           [--quiet] [--ros-args ... [--]]
+           [--csv-detail] [--quiet] [--ros-args ... [--]]
 
 ``BAG`` is a rosbag2 bag directory, a bare ``.mcap`` (or ``.db3``) file, or a directory that
 holds bags (all of them are replayed, in sorted order). Every message of the input topics goes,
@@ -27,11 +27,13 @@ computable); 5 an output exists (use ``--force``) or cannot be written; 1 an int
 (a bug: the traceback is printed); 130 interrupted. With several bags the highest code wins.
 
 Speed: the messages are read raw (:mod:`mos_monitor.bagread`), only the needed fields are
-decoded (:mod:`mos_monitor.cdr`), CSV rows are one ``%`` format each, and the output bag's
-messages are laid out in fixed-size records and packed chunk by chunk with numpy into the
+decoded (:mod:`mos_monitor.cdr`), each sample becomes one packed float64 vector; every 2048
+samples the CSV lines are formatted in a forked child process (``%.17g``, on the other core)
+and the output bag's messages, fixed-size records, are packed with numpy into one chunk of the
 rosbags MCAP writer that :class:`~mos_monitor.bagwrite.BagWriter` opens (falling back to one
-``write_raw`` per message if that writer's internals ever change). Memory is bounded: nothing
-grows with the length of the bag except counters (see docs/replay.md).
+``write_raw`` per message if that writer's internals ever change); figures are drawn in forked
+children too. Memory is bounded: nothing grows with the length of the bag except counters and
+one summary record per trial (see docs/replay.md).
 """
 
 from __future__ import annotations
@@ -39,7 +41,6 @@ from __future__ import annotations
 import argparse
 import collections
 import math
-import operator
 import os
 import secrets
 import struct
