@@ -21,11 +21,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from mos_monitor.node import StopFlag, pop_executor_option, spin_until_stopped  # noqa: E402
+from mos_monitor.node import (  # noqa: E402
+    StopFlag, input_qos, pop_executor_option, spin_until_stopped,
+)
 
 BACKWARD_BOUND = -0.06
 
@@ -37,8 +39,8 @@ class EchoNode(Node):
         self._pub = self.create_publisher(Float64, "~/margin/min", qos)
         self._msg = Float64()
         self._platform_x = 0.0
-        self.create_subscription(Odometry, "com", self._on_com, qos_profile_sensor_data)
-        self.create_subscription(Odometry, "platform", self._on_platform, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "com", self._on_com, input_qos(False))
+        self.create_subscription(Odometry, "platform", self._on_platform, input_qos(False))
         self.get_logger().info("ready: echo")
 
     def _on_platform(self, msg: Odometry) -> None:

@@ -50,7 +50,7 @@ from rclpy.exceptions import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
-    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data,
+    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
 )
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -69,6 +69,19 @@ BOS_FRAME = "bos"
 #: A backward jump of ROS time larger than this (a looped bag, /clock restarted) resets the
 #: monitor: its buffers, filters and trial belong to the time line that was left.
 CLOCK_JUMP_BACK_S = 0.1
+def input_qos(reliable: bool) -> QoSProfile:
+    """QoS of the com and platform subscriptions.
+
+    Sensor data (best effort, volatile) unless ``reliable``; keep-last 100 rather than the
+    sensor-data profile's 5, so that a short stall of the process (a loaded 2-core lab PC) at a
+    1 kHz input rate queues samples instead of dropping them. The depth costs no latency.
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=100,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE)
+
+
 #: Executors this node can run on (both single-threaded; see the module docstring).
 EXECUTORS = ("single", "events")
 DEFAULT_EXECUTOR = "events"
@@ -280,12 +293,8 @@ class MonitorNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
         # Subscriptions: sensor data (best effort) unless qos.reliable.
-        if self.settings["qos.reliable"]:
-            in_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-            event_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        else:
-            in_qos = qos_profile_sensor_data
-            event_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        in_qos = input_qos(self.settings["qos.reliable"])
+        event_qos = QoSProfile(depth=10, reliability=in_qos.reliability)
         if self.settings["com.msg_type"] == "point":
             self.create_subscription(PointStamped, "com", self._on_com_point, in_qos)
         else:
