@@ -21,7 +21,7 @@ mos_monitor:
     axes:
       forward: "x"             # lab axis; quote it: rcl reads a bare y or n as a boolean
       left: "y"
-      enabled: [sagittal]      # add frontal for left/right margins
+      enabled: [sagittal, frontal]   # both: forward/backward and left/right margins
     lab_frame: world
     profiles_file: ""          # "" = the package's config/perturbations.yaml
     profile: ""                # armed profile; the trigger's frame_id overrides it

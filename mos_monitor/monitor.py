@@ -426,19 +426,21 @@ class Monitor:
                 self._fault("com_stamp_backwards", stamp_ns,
                             f"{(last - stamp_ns) * 1e-9:.6f} s before the previous")
             return None
-        self._last_com_ns = stamp_ns
-        if self._point_input:
-            velocity = self._velocity.update(stamp_ns, position)
-            if velocity is None:
-                self._fault("com_velocity_warmup", stamp_ns)
-                return None
         trial = self.trial
         if trial.suppressed:
             self._fault("trial_suppressed", stamp_ns)
             return None
         platform = self._platform_at(stamp_ns)
         if platform is None:
+            # not accepted: a sample with a wild stamp (no platform near it) must not make the
+            # following good samples look like stamps going backwards
             return None
+        self._last_com_ns = stamp_ns
+        if self._point_input:
+            velocity = self._velocity.update(stamp_ns, position)
+            if velocity is None:
+                self._fault("com_velocity_warmup", stamp_ns)
+                return None
         ppos, pvel = platform
         rel_pos = tuple(s * (position[i] - ppos[i]) for i, s in self._axes)
         rel_vel = tuple(s * (velocity[i] - pvel[i]) for i, s in self._axes)

@@ -270,3 +270,17 @@ def test_every_fault_has_a_text():
     m = make()
     assert set(m.faults) == set(FAULTS)
     assert all(FAULTS[k] for k in FAULTS)
+
+
+def test_a_wild_future_stamp_does_not_poison_the_samples_after_it():
+    m = make()
+    for k in range(5):
+        feed_platform(m, BASE + k * 10 * MS)
+        assert m.on_com(BASE + k * 10 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    # a corrupted stamp 30 s ahead: no platform sample near it, so it is rejected as stale ...
+    assert m.on_com(BASE + 30_000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.faults["platform_stale"].count == 1
+    # ... and the next good sample is not taken for a stamp going backwards
+    feed_platform(m, BASE + 50 * MS)
+    assert m.on_com(BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert m.faults["com_stamp_backwards"].count == 0

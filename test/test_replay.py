@@ -15,15 +15,18 @@ from rosbags.highlevel import AnyReader
 
 from mos_monitor import replay
 from mos_monitor.model import MODELS
-from mos_monitor.monitor import Monitor
+from mos_monitor.monitor import AXIS_DIRECTIONS, Monitor
 from mos_monitor.settings import build_settings, load_params_file
 
 from test_replay_bags import REPO, TS, sha256, write_trial_bag
 
 CONFIG = REPO / "config" / "mos_monitor.yaml"
+#: the axes the shipped configuration enables, and their margin directions
+ENABLED = build_settings(load_params_file(CONFIG)).axes
+DIRECTIONS = [d for a in ENABLED for d in AXIS_DIRECTIONS[a]]
 MANDATED = ["stamp_ns", "t_trial_s"] + [
     f"{m}_{c}" for m in MODELS
-    for c in ("margin_forward", "margin_backward", "margin_min", "step_predicted")]
+    for c in [f"margin_{d}" for d in DIRECTIONS] + ["margin_min", "step_predicted"]]
 
 
 def run(*args, **kw) -> tuple[int, str]:
@@ -97,7 +100,8 @@ def test_outputs_and_columns(replayed):
     assert (out / "small_backward.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     header, rows = read_csv(out / "small_backward.csv")
     assert header[:len(MANDATED)] == MANDATED
-    assert header[len(MANDATED):] == ["com_pos_sagittal", "com_vel_sagittal", "trial"]
+    assert header[len(MANDATED):] == [
+        f"com_{q}_{a}" for a in ENABLED for q in ("pos", "vel")] + ["trial"]
     assert "Hof" in text and "small_backward #1" in text and "small_backward #2" in text
 
 
@@ -147,11 +151,11 @@ def test_output_bag_topics_and_values(bags, replayed):
     out, _ = replayed
     got = output_bag(out / "small_backward_mos")
     base = "/mos_monitor"
-    expected = {f"{base}/margin/forward", f"{base}/margin/backward", f"{base}/margin/min",
-                f"{base}/step_predicted", f"{base}/xcom", f"{base}/bos"}
+    expected = {f"{base}/margin/{d}" for d in DIRECTIONS} | {
+        f"{base}/margin/min", f"{base}/step_predicted", f"{base}/xcom", f"{base}/bos"}
     for m in MODELS:
-        expected |= {f"{base}/{m}/margin/forward", f"{base}/{m}/margin/backward",
-                     f"{base}/{m}/margin/min", f"{base}/{m}/step_predicted"}
+        expected |= {f"{base}/{m}/margin/{d}" for d in DIRECTIONS} | {
+            f"{base}/{m}/margin/min", f"{base}/{m}/step_predicted"}
     assert set(got) == expected
     ref = reference_samples(bags["small"])
     primary = MODELS.index("nsh")
@@ -167,13 +171,16 @@ def test_output_bag_topics_and_values(bags, replayed):
             assert v is s.step[m_i]
     for (_, (frame, stamp, x, y, z)), s in zip(got[f"{base}/xcom"], ref):
         assert frame == "bos" and stamp == s.stamp_ns
-        assert bits(x) == bits(s.margins[primary].axes[0].xcom) and y == z == 0.0
+        assert bits(x) == bits(s.margins[primary].axes[0].xcom) and z == 0.0
+        assert y == (s.margins[primary].axes[1].xcom if "frontal" in ENABLED else 0.0)
     for (_, (frame, stamp, pts)), s in zip(got[f"{base}/bos"], ref):
         a = s.margins[primary].axes[0]
+        left, right = ((s.margins[primary].axes[1].bos_upper, s.margins[primary].axes[1].bos_lower)
+                       if "frontal" in ENABLED else (0.15, -0.15))
         f32 = lambda x: float(np.float32(x))  # noqa: E731 - Point32 holds float32
         assert frame == "bos" and stamp == s.stamp_ns
-        assert pts == ((f32(a.bos_upper), f32(0.15), 0.0), (f32(a.bos_upper), f32(-0.15), 0.0),
-                       (f32(a.bos_lower), f32(-0.15), 0.0), (f32(a.bos_lower), f32(0.15), 0.0))
+        assert pts == ((f32(a.bos_upper), f32(left), 0.0), (f32(a.bos_upper), f32(right), 0.0),
+                       (f32(a.bos_lower), f32(right), 0.0), (f32(a.bos_lower), f32(left), 0.0))
     assert (out / "small_backward_mos" / "metadata.yaml").exists()
 
 

@@ -14,7 +14,7 @@ def test_shipped_params_file_lists_every_parameter_and_builds(repo):
     values = load_params_file(repo / "config" / "mos_monitor.yaml")
     assert set(values) == set(SPECS), "config/mos_monitor.yaml should show every parameter"
     s = build_settings(values)
-    assert s.axes == ("sagittal",)
+    assert s.axes == ("sagittal", "frontal")
     assert s.bounds["sagittal"].upper == 0.20 and s.bounds["sagittal"].lower == -0.06
     assert s.subject.height == 1.75 and s.subject.total_mass == 70.0
     assert "large_backward" in s.profiles
