@@ -9,7 +9,7 @@ Synopsis::
 ``BAG`` is a rosbag2 bag directory, a bare ``.mcap`` (or ``.db3``) file, or a directory that
 holds bags (all of them are replayed, in sorted order). Every message of the input topics goes,
 in log-time order, to one :class:`~mos_monitor.monitor.Monitor` — the object the live node
-drives from its callbacks — so the numbers are the node's numbers. See ``docs/replay.md`` for
+drives from its callbacks — so the numbers are the node's numbers. See the README's "Replay" section for
 the outputs, the CSV columns and the exit codes; in short, per bag ``<stem>`` in ``DIR``:
 
 * ``<stem>_mos/`` — a rosbag2 MCAP bag with the node's output topics (log time = the CoM
@@ -33,7 +33,7 @@ and the output bag's messages, fixed-size records, are packed with numpy into on
 rosbags MCAP writer that :class:`~mos_monitor.bagwrite.BagWriter` opens (falling back to one
 ``write_raw`` per message if that writer's internals ever change); figures are drawn in forked
 children too. Memory is bounded: nothing grows with the length of the bag except counters and
-one summary record per trial (see docs/replay.md).
+one summary record per trial (see the README, "Replay").
 """
 
 from __future__ import annotations
