@@ -174,6 +174,16 @@ class BagWriter:
         """Topic name → message type of the topics added so far."""
         return dict(self._msgtypes)
 
+    @property
+    def rosbags_writer(self) -> Optional[Writer]:
+        """The open rosbags ``Writer`` (None once closed), for writers that pack records
+        themselves (the replay's chunk packer); everything else should use :meth:`write`."""
+        return self._writer
+
+    def connection_id(self, topic: str) -> int:
+        """The MCAP channel id of an added topic (KeyError if it was not added)."""
+        return self._connections[topic].id
+
     # -- writing ------------------------------------------------------------------------------
 
     def set_custom_data(self, key: str, value: str) -> None:

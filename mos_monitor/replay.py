@@ -308,12 +308,12 @@ class _ChunkPacker:
     """
 
     def __init__(self, bag, messages: list[OutMsg], copy_topics: Sequence[str]) -> None:
-        writer = bag._writer                           # rosbags Writer
+        writer = bag.rosbags_writer                    # rosbags Writer
         storage = writer.storage                       # rosbags McapWriter
         self.bag, self.writer, self.storage = bag, writer, storage
-        self.ids = [bag._connections[m.topic].id for m in messages]
+        self.ids = [bag.connection_id(m.topic) for m in messages]
         self.topics = [m.topic for m in messages]
-        self.copy_ids = {t: bag._connections[t].id for t in copy_topics}
+        self.copy_ids = {t: bag.connection_id(t) for t in copy_topics}
         self.compression = storage.compression
         self.compressor = storage.compressor
         template = bytearray()
@@ -384,11 +384,10 @@ class _ChunkPacker:
     @staticmethod
     def compatible(bag) -> bool:
         """True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
-        writer = getattr(bag, "_writer", None)
+        writer = getattr(bag, "rosbags_writer", None)
         storage = getattr(writer, "storage", None)
         chunk = getattr(storage, "chunk", None)
-        return (isinstance(getattr(bag, "_connections", None), dict)
-                and type(storage).__name__ == "McapWriter"
+        return (type(storage).__name__ == "McapWriter"
                 and all(hasattr(storage, a) for a in ("bio", "chunks", "channel_stats",
                                                      "message_start_time", "message_end_time",
                                                      "close_chunk", "compression", "compressor"))
@@ -838,10 +837,7 @@ def replay_bag(job: Job) -> BagResult:
     t_start = time.perf_counter()
     try:
         _replay(job, result)
-    except InputError as exc:
-        result.code = EXIT_UNUSABLE
-        result.lines.append(f"{job.bag}: unusable: {exc}")
-    except BagError as exc:
+    except (InputError, BagError) as exc:
         result.code = EXIT_UNUSABLE
         result.lines.append(f"{job.bag}: unusable: {exc}")
     except OutputError as exc:
