@@ -169,6 +169,12 @@ def _play(args, ros_args: list[str], bag, topics: list[str], classes: dict) -> i
                 sent += 1
             if not args.loop or sent == 0:
                 break
+        # A reliable writer destroyed right after its last publish drops what its readers have
+        # not acknowledged yet: let them catch up (bounded, and not after Ctrl-C).
+        if not stop.requested:
+            from rclpy.duration import Duration
+            for pub in [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
         say(f"play: published {sent} messages in {repetition} pass(es)")
         report = bag.report
         if not report.complete:
