@@ -163,9 +163,14 @@ class _VelocityEstimator:
         return self.vel
 
 
-def _finite(values: Vector3) -> bool:
-    # map() instead of a generator: same result, half the cost (4 calls per CoM sample)
-    return all(map(math.isfinite, values))
+def _finite(*vectors: Vector3) -> bool:
+    """True if every component is finite.
+
+    One ``isfinite`` of the sum: NaN and ±inf propagate through a sum, so the sum is finite
+    exactly when every term is — unless the terms are so large (> 1e307 m) that the sum
+    overflows, and such a sample is garbage anyway. This runs twice per CoM sample.
+    """
+    return math.isfinite(sum(map(sum, vectors)))
 
 
 class Monitor:
@@ -282,7 +287,7 @@ class Monitor:
             self._fault("platform_frame", stamp_ns, f"frame_id {frame_id!r}, expected "
                         f"{self._lab_frame!r}")
             return False
-        if not (_finite(position) and _finite(velocity)):
+        if not _finite(position, velocity):
             self._fault("platform_nonfinite", stamp_ns)
             return False
         if self._last_platform_ns is not None and stamp_ns <= self._last_platform_ns:
@@ -373,6 +378,9 @@ class Monitor:
         if not buf:
             self._fault("platform_missing", stamp_ns)
             return None
+        newest = buf[-1]
+        if newest[0] == stamp_ns:          # the usual case: mocap and platform share a clock tick
+            return newest[1], newest[2]
         # Newest sample at or before the stamp (the CoM is usually at or just after the newest).
         for k in range(len(buf) - 1, -1, -1):
             if buf[k][0] <= stamp_ns:
@@ -395,14 +403,14 @@ class Monitor:
                 self._fault("platform_stale", stamp_ns, f"platform gap of {(t1 - t0) * 1e-9:.3f} s")
                 return None
             w = (stamp_ns - t0) / (t1 - t0)
-            return (tuple(a + w * (b - a) for a, b in zip(p0, p1)),
-                    tuple(a + w * (b - a) for a, b in zip(v0, v1)))
+            return (tuple([a + w * (b - a) for a, b in zip(p0, p1)]),
+                    tuple([a + w * (b - a) for a, b in zip(v0, v1)]))
         gap = stamp_ns - t0
         if gap > self._timeout_ns:
             self._fault("platform_stale", stamp_ns, f"newest platform sample {gap * 1e-9:.3f} s old")
             return None
         dt = gap * 1e-9
-        return tuple(p + v * dt for p, v in zip(p0, v0)), v0
+        return tuple([p + v * dt for p, v in zip(p0, v0)]), v0
 
     def on_com(self, stamp_ns: int, frame_id: str, position: Vector3,
                velocity: Optional[Vector3] = None) -> Optional[MonitorSample]:
@@ -415,7 +423,7 @@ class Monitor:
             self._fault("com_frame", stamp_ns, f"frame_id {frame_id!r}, expected "
                         f"{self._lab_frame!r}")
             return None
-        if not _finite(position) or (not self._point_input and not _finite(velocity)):
+        if not (_finite(position) if self._point_input else _finite(position, velocity)):
             self._fault("com_nonfinite", stamp_ns)
             return None
         last = self._last_com_ns
@@ -442,11 +450,12 @@ class Monitor:
                 self._fault("com_velocity_warmup", stamp_ns)
                 return None
         ppos, pvel = platform
-        rel_pos = tuple(s * (position[i] - ppos[i]) for i, s in self._axes)
-        rel_vel = tuple(s * (velocity[i] - pvel[i]) for i, s in self._axes)
+        axes = self._axes
+        rel_pos = tuple([s * (position[i] - ppos[i]) for i, s in axes])
+        rel_vel = tuple([s * (velocity[i] - pvel[i]) for i, s in axes])
         t_trial = None if trial.start_ns is None else (stamp_ns - trial.start_ns) * 1e-9
         margins = self._trial_evaluator.evaluate(t_trial, rel_pos, rel_vel)
-        step = tuple(d.update(m.min < 0.0) for d, m in zip(self._debounce, margins))
+        step = tuple([d.update(m.min < 0.0) for d, m in zip(self._debounce, margins)])
         if trial.start_ns is not None:
             trial.samples += 1
             minimum = trial.minimum

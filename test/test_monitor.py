@@ -284,3 +284,18 @@ def test_a_wild_future_stamp_does_not_poison_the_samples_after_it():
     feed_platform(m, BASE + 50 * MS)
     assert m.on_com(BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
     assert m.faults["com_stamp_backwards"].count == 0
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("where", range(6))
+def test_any_single_nonfinite_component_is_caught(bad, where):
+    m = make()
+    feed_platform(m, BASE)
+    values = [0.01, 0.0, 1.0, 0.1, 0.0, 0.0]
+    values[where] = bad
+    assert m.on_com(BASE, "world", values[:3], values[3:]) is None
+    assert m.faults["com_nonfinite"].count == 1
+    platform = [0.0] * 6
+    platform[where] = bad
+    assert not m.on_platform(BASE + MS, "world", platform[:3], platform[3:])
+    assert m.faults["platform_nonfinite"].count == 1

@@ -175,22 +175,18 @@ class MarginEvaluator:
         self.bounds = {a: bounds[a] for a in axes}
         self.profile = profile
         self.constants = all_constants(subject)
-        # For each model: (name, Ω, ((compiled, upper, lower) per axis)).
-        self._plan = tuple(
-            (
-                name,
-                self.constants[name].omega,
-                tuple(
-                    (
-                        profile.axis(a).compile(self.constants[name].omega, self.constants[name].gain),
-                        self.bounds[a].upper,
-                        self.bounds[a].lower,
-                    )
-                    for a in axes
-                ),
-            )
-            for name in MODELS
-        )
+        # For each model: (name, Ω, ((Δ function or None, upper, lower) per axis)); None where
+        # Δ ≡ 0 (Hof, or an axis the profile does not move), so the hot loop skips the call.
+        plan = []
+        for name in MODELS:
+            c = self.constants[name]
+            per_axis = []
+            for a in axes:
+                compiled = profile.axis(a).compile(c.omega, c.gain)
+                per_axis.append((None if compiled.is_zero else compiled.delta_at,
+                                 self.bounds[a].upper, self.bounds[a].lower))
+            plan.append((name, c.omega, tuple(per_axis)))
+        self._plan = tuple(plan)
 
     def with_profile(self, profile: PerturbationProfile) -> "MarginEvaluator":
         """The same subject and bounds, another perturbation."""
@@ -218,18 +214,24 @@ class MarginEvaluator:
             raise ValueError(
                 f"expected one position and one velocity per enabled axis {self.axes}, got "
                 f"{len(positions)} and {len(velocities)}")
+        # Plain floats and tuple.__new__ (C level) for the named tuples: this runs for every
+        # CoM sample in the node and the replay.
+        make = tuple.__new__
         out = []
         for name, omega, plan in self._plan:
             axes_out = []
             lowest = math.inf
-            for (compiled, upper, lower), x, v in zip(plan, positions, velocities):
-                delta = 0.0 if t_trial is None else compiled.delta_at(t_trial)
+            for (delta_at, upper, lower), x, v in zip(plan, positions, velocities):
+                delta = 0.0 if delta_at is None or t_trial is None else delta_at(t_trial)
                 gamma = x + v / omega
                 hi = upper + delta
                 lo = lower + delta
                 plus = hi - gamma
                 minus = gamma - lo
-                axes_out.append(AxisMargin(gamma, hi, lo, plus, minus))
-                lowest = min(lowest, plus, minus)
-            out.append(ModelMargins(name, tuple(axes_out), lowest))
+                axes_out.append(make(AxisMargin, (gamma, hi, lo, plus, minus)))
+                if plus < lowest:
+                    lowest = plus
+                if minus < lowest:
+                    lowest = minus
+            out.append(make(ModelMargins, (name, tuple(axes_out), lowest)))
         return tuple(out)
