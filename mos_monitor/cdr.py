@@ -142,8 +142,13 @@ def decode_header(raw: bytes) -> tuple[int, str]:
     return _stamp(_generic(raw, "std_msgs/msg/Header"))
 
 
-def decode_odometry(raw: bytes) -> tuple[int, str, tuple, tuple]:
-    """nav_msgs/msg/Odometry → (stamp_ns, frame_id, pose.pose.position, twist.twist.linear)."""
+def decode_odometry(raw: bytes, fallback: Callable[[bytes], tuple] | None = None
+                    ) -> tuple[int, str, tuple, tuple]:
+    """nav_msgs/msg/Odometry → (stamp_ns, frame_id, pose.pose.position, twist.twist.linear).
+
+    Little-endian CDR is read directly; anything else goes to ``fallback`` (same result
+    tuple; the live node passes rclpy's deserializer) or, without one, to rosbags'.
+    """
     try:
         if raw[0] == 0 and raw[1] == 1:
             sec, nanosec, n = _HEAD_UNPACK(raw, 4)
@@ -163,6 +168,8 @@ def decode_odometry(raw: bytes) -> tuple[int, str, tuple, tuple]:
                     _3D_UNPACK(raw, pos + _ODOM_TWIST_OFFSET))
     except (struct.error, ValueError, IndexError, UnicodeDecodeError):
         pass
+    if fallback is not None:
+        return fallback(raw)
     msg = _generic(raw, "nav_msgs/msg/Odometry")
     p, v = msg.pose.pose.position, msg.twist.twist.linear
     stamp, frame = _stamp(msg.header)

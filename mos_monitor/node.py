@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import functools
 import signal
-import struct
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
@@ -56,6 +55,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool, Float64, Header
 
+from . import cdr
 from .diagnostics import DiagnosticsReporter, StatusRecord
 from .model import MODELS, Bounds, ConfigurationError, load_profiles
 from .monitor import AXIS_DIRECTIONS, Monitor, MonitorSample
@@ -152,38 +152,20 @@ def _stamp_ns(stamp: TimeMsg) -> int:
 #
 # Deserializing a nav_msgs/Odometry into a Python message costs ~45-57 µs (its two 36-double
 # covariance arrays); the node needs 8 numbers and a string from it, twice per sample (CoM and
-# platform). The subscriptions are raw and read those fields straight from the CDR bytes.
-# Only plain little-endian CDR (encapsulation 0x0001, what rmw_fastrtps sends on x86/ARM) is
-# read this way; any other encoding goes through rclpy's deserialize_message.
+# platform). The subscriptions are raw and read those fields straight from the CDR bytes with
+# the same reader as the replay (mos_monitor.cdr); any encoding other than plain little-endian
+# CDR goes through rclpy's deserialize_message.
 
-_CDR_LE = b"\x00\x01"
-_HEAD = struct.Struct("<iII")     # stamp.sec, stamp.nanosec, frame_id length
-_U32 = struct.Struct("<I")
-_VEC3 = struct.Struct("<3d")
-#: From pose.pose.position to twist.twist.linear: position, orientation, 6x6 covariance.
-_TWIST_FROM_POSITION = 8 * (3 + 4 + 36)
-
-
-def parse_odometry(data: bytes) -> tuple[int, int, str, tuple, tuple]:
-    """(stamp sec, stamp nanosec, header.frame_id, pose.pose.position,
-    twist.twist.linear) of a serialized nav_msgs/Odometry."""
-    if data[:2] == _CDR_LE:
-        try:
-            sec, nanosec, n = _HEAD.unpack_from(data, 4)
-            r = 12 + n                              # offsets r are relative to the CDR body
-            frame = data[16:15 + n].decode() if n else ""
-            r = (r + 3) & ~3
-            (m,) = _U32.unpack_from(data, 4 + r)     # child_frame_id, not needed
-            r = (r + 4 + m + 7) & ~7
-            position = _VEC3.unpack_from(data, 4 + r)
-            velocity = _VEC3.unpack_from(data, 4 + r + _TWIST_FROM_POSITION)
-            return sec, nanosec, frame, position, velocity
-        except (struct.error, UnicodeDecodeError):
-            pass  # not what it claims to be: let rclpy try (and raise)
+def _odometry_by_rclpy(data: bytes) -> tuple[int, str, tuple, tuple]:
     msg = deserialize_message(data, Odometry)
     p, v = msg.pose.pose.position, msg.twist.twist.linear
-    return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
-            (p.x, p.y, p.z), (v.x, v.y, v.z))
+    return (_stamp_ns(msg.header.stamp), msg.header.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z))
+
+
+def parse_odometry(data: bytes) -> tuple[int, str, tuple, tuple]:
+    """(stamp ns, header.frame_id, pose.pose.position, twist.twist.linear) of a serialized
+    nav_msgs/Odometry."""
+    return cdr.decode_odometry(data, _odometry_by_rclpy)
 
 
 # -- the node ---------------------------------------------------------------------------------
@@ -404,10 +386,10 @@ class MonitorNode(Node):
     @_guarded
     def _on_com_odometry(self, data: bytes) -> None:
         """A serialized nav_msgs/Odometry on ``com``."""
-        sec, nanosec, frame, position, velocity = parse_odometry(data)
-        sample = self.monitor.on_com(sec * 1_000_000_000 + nanosec, frame, position, velocity)
+        stamp_ns, frame, position, velocity = parse_odometry(data)
+        sample = self.monitor.on_com(stamp_ns, frame, position, velocity)
         if sample is not None:
-            self._publish(sample, sec, nanosec)
+            self._publish(sample, *divmod(stamp_ns, 1_000_000_000))
 
     @_guarded
     def _on_com_point(self, msg: PointStamped) -> None:
@@ -420,8 +402,7 @@ class MonitorNode(Node):
     @_guarded
     def _on_platform(self, data: bytes) -> None:
         """A serialized nav_msgs/Odometry on ``platform``."""
-        sec, nanosec, frame, position, velocity = parse_odometry(data)
-        self.monitor.on_platform(sec * 1_000_000_000 + nanosec, frame, position, velocity)
+        self.monitor.on_platform(*parse_odometry(data))
 
     @_guarded
     def _on_trial_start(self, msg: Header) -> None:

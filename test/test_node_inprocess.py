@@ -197,8 +197,8 @@ def _check_parse(frame: str, child: str, values) -> None:
     msg.pose.pose.orientation.w = values[6]
     msg.twist.twist.angular.x = values[7]
     msg.pose.covariance[35] = msg.twist.covariance[0] = values[8]
-    sec, nanosec, got_frame, pos, vel = parse_odometry(serialize_message(msg))
-    assert (sec, nanosec, got_frame) == (msg.header.stamp.sec, 999_999_999, frame)
+    stamp_ns, got_frame, pos, vel = parse_odometry(serialize_message(msg))
+    assert (stamp_ns, got_frame) == (msg.header.stamp.sec * 1_000_000_000 + 999_999_999, frame)
     assert pos == (p.x, p.y, p.z) and vel == (v.x, v.y, v.z)
 
 
@@ -224,7 +224,7 @@ def test_raw_odometry_reading_matches_rclpy():
 
 def test_raw_odometry_nan_and_other_encodings():
     data = bytearray(odometry(T0, (math.nan, 1.0, 2.0), (0.0, math.inf, 0.0)))
-    _, _, frame, pos, vel = parse_odometry(bytes(data))
+    _, frame, pos, vel = parse_odometry(bytes(data))
     assert frame == "world" and math.isnan(pos[0]) and math.isinf(vel[1])
     data[1] = 0x07  # an encapsulation this reader does not take: rclpy reads it instead
     from nav_msgs.msg import Odometry
@@ -236,7 +236,7 @@ def test_raw_odometry_nan_and_other_encodings():
             parse_odometry(bytes(data))
     else:
         p = msg.pose.pose.position
-        assert parse_odometry(bytes(data))[3][1:] == (p.y, p.z)
+        assert parse_odometry(bytes(data))[2][1:] == (p.y, p.z)
 
 
 def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, profiles_file):
