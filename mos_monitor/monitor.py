@@ -36,6 +36,11 @@ AXIS_DIRECTIONS = {"sagittal": ("forward", "backward"), "frontal": ("left", "rig
 
 Vector3 = Sequence[float]
 
+#: A CoM stamp this far (ns) behind the previous one, ...
+RESTART_JUMP_NS = 1_000_000_000
+#: ... for this many samples in a row (increasing among themselves), means the source restarted.
+RESTART_SAMPLES = 3
+
 #: Every fault the monitor counts, with the text the diagnostics show for it.
 FAULTS: dict[str, str] = {
     "com_nonfinite": "CoM message with NaN or inf fields",
@@ -199,6 +204,8 @@ class Monitor:
         self._onset_threshold = settings["onset.velocity_threshold"]
         self._last_com_ns: Optional[int] = None
         self._last_platform_ns: Optional[int] = None
+        self._restart_run = 0
+        self._restart_last_ns = 0
         self._primary = settings.primary
         self._debounce_n = int(settings["step.debounce_samples"])
         self.trial = TrialState()
@@ -271,6 +278,7 @@ class Monitor:
         self._platform.clear()
         self._velocity.reset()
         self._last_com_ns = self._last_platform_ns = None
+        self._restart_run = 0
         self.trial = TrialState()
         self._trial_evaluator = self._evaluator
         self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
@@ -278,6 +286,23 @@ class Monitor:
         self.last_reset_reason = reason
         if self._onset_from_platform and self._armed is not None:
             self._start_waiting_for_onset(self._armed)
+
+    def _restarted(self, stamp_ns: int, last_ns: int) -> bool:
+        """A CoM stamp went back. After :data:`RESTART_SAMPLES` consecutive such samples, each
+        more than :data:`RESTART_JUMP_NS` behind the old time line and increasing among
+        themselves, the source has restarted (a bag looped without /clock, a mocap system
+        restarted): reset and go on with the new time line. Returns True after a reset."""
+        if last_ns - stamp_ns < RESTART_JUMP_NS or (
+                self._restart_run and stamp_ns <= self._restart_last_ns):
+            self._restart_run = 0
+            return False
+        self._restart_run += 1
+        self._restart_last_ns = stamp_ns
+        if self._restart_run < RESTART_SAMPLES:
+            return False
+        self.reset(f"CoM stamps jumped back by {(last_ns - stamp_ns) * 1e-9:.3f} s for "
+                   f"{RESTART_SAMPLES} samples in a row: the source restarted (a looped bag?)")
+        return True
 
     def on_platform(self, stamp_ns: int, frame_id: str, position: Vector3,
                     velocity: Vector3) -> bool:
@@ -430,10 +455,12 @@ class Monitor:
         if last is not None and stamp_ns <= last:
             if stamp_ns == last:
                 self._fault("com_stamp_duplicate", stamp_ns)
-            else:
-                self._fault("com_stamp_backwards", stamp_ns,
-                            f"{(last - stamp_ns) * 1e-9:.6f} s before the previous")
-            return None
+                return None
+            self._fault("com_stamp_backwards", stamp_ns,
+                        f"{(last - stamp_ns) * 1e-9:.6f} s before the previous")
+            if not self._restarted(stamp_ns, last):
+                return None
+        self._restart_run = 0
         trial = self.trial
         if trial.suppressed:
             self._fault("trial_suppressed", stamp_ns)

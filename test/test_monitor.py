@@ -299,3 +299,38 @@ def test_any_single_nonfinite_component_is_caught(bad, where):
     platform[where] = bad
     assert not m.on_platform(BASE + MS, "world", platform[:3], platform[3:])
     assert m.faults["platform_nonfinite"].count == 1
+
+
+def test_a_restarted_source_resets_after_a_few_samples_of_the_new_time_line():
+    """A bag looped without /clock: both streams jump back by the bag's length."""
+    m = make()
+
+    def sample(t_ns):
+        m.on_platform(t_ns, "world", (0, 0, 0), (0, 0, 0))
+        return m.on_com(t_ns, "world", (0.01, 0, 1), (0, 0, 0))
+
+    m.on_trial_start(BASE, "small_forward")
+    for k in range(100):
+        assert sample(BASE + k * 10 * MS) is not None
+    out = [sample(BASE - 5000 * MS + k * 10 * MS) for k in range(10)]   # 5 s earlier
+    # three samples are rejected as backwards; the third also resets the monitor and is then
+    # short of a platform sample on the new time line; from the fourth on the pass is computed
+    assert [s is None for s in out] == [True] * 3 + [False] * 7
+    assert m.resets == 1 and "jumped back by" in m.last_reset_reason
+    assert m.faults["com_stamp_backwards"].count == 3
+    assert m.trial.start_ns is None            # the old trial is gone until the next trigger
+
+
+def test_isolated_backward_stamps_do_not_reset():
+    m = make()
+    for k in range(10):
+        feed_platform(m, BASE + k * 10 * MS)
+        m.on_com(BASE + k * 10 * MS, "world", (0, 0, 1), (0, 0, 0))
+    for k in range(5):   # wild past stamps that do not form a time line (decreasing)
+        assert m.on_com(BASE - (10 - k) * 1000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+        assert m.on_com(BASE - (20 + k) * 1000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.resets == 0
+    # and small steps back (jitter) never count
+    for k in range(5):
+        assert m.on_com(BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert m.resets == 0
