@@ -55,6 +55,8 @@ FAULTS: dict[str, str] = {
     "platform_frame": "platform frame_id is not lab_frame",
     "trigger_unknown_profile": "trial_start names an unknown profile; margins suppressed until "
                                "the next valid trigger",
+    "onset_undetectable": "trial_start names a profile whose movement never reaches "
+                          "onset.velocity_threshold; trigger ignored",
     "trial_suppressed": "CoM sample during a trial whose profile is unknown",
     "bos_markers_invalid": "bos_markers message unusable (frame, NaN, or not spanning an axis)",
 }
@@ -113,7 +115,24 @@ class TrialState:
     minimum: list = field(default_factory=lambda: [(math.inf, 0)] * len(MODELS))
     first_step_ns: Optional[int] = None
     samples: int = 0
-    awaiting_onset: bool = False
+
+
+@dataclass
+class OnsetWatch:
+    """Waiting for the platform to move (``onset.source: platform``).
+
+    Attributes:
+        profile: the profile whose first movement is awaited.
+        offset_s: trial time at which its planned speed reaches the threshold, s.
+        axes: (lab index, sign) of the axes the profile moves.
+        ready: the platform has been seen at rest since watching began (a platform still
+            moving at the end of the previous trial does not start the next one).
+    """
+
+    profile: PerturbationProfile
+    offset_s: float
+    axes: list
+    ready: bool = False
 
 
 class _Debounce:
@@ -213,8 +232,12 @@ class Monitor:
                                           settings.axes)
         self._trial_evaluator = self._evaluator
         self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
+        #: the onset being waited for (onset.source platform), or None
+        self.onset: Optional[OnsetWatch] = None
+        #: platform mode: stamp after which the next onset is watched for (end of the trial)
+        self._rewatch_ns: Optional[int] = None
         if self._onset_from_platform and self._armed is not None:
-            self._start_waiting_for_onset(self._armed)
+            self.onset = self._watch(self._armed)
 
     # -- configuration that may change between trials ---------------------------------------
 
@@ -232,17 +255,17 @@ class Monitor:
         """
         if not name:
             self._armed = None
+            self.onset = None
             return
         profile = self.settings.profiles.get(name)
         if profile is None:
             raise ConfigurationError(
                 "profile", f"unknown profile {name!r}; known: {', '.join(self.settings.profiles)}")
-        if self._onset_from_platform:
-            onset_crossing_time(profile, self._onset_threshold)
+        watch = self._watch(profile) if self._onset_from_platform else None
         self._armed = profile
-        if self._onset_from_platform and (self.trial.start_ns is None
-                                          or self.trial.awaiting_onset):
-            self._start_waiting_for_onset(profile)
+        if watch is not None and self._rewatch_ns is None:
+            # no detected trial running; otherwise the watch starts when it ends (on_platform)
+            self.onset = watch
 
     def set_primary(self, model: str) -> None:
         """Change the primary model (takes effect with the next sample)."""
@@ -284,8 +307,9 @@ class Monitor:
         self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
         self.resets += 1
         self.last_reset_reason = reason
-        if self._onset_from_platform and self._armed is not None:
-            self._start_waiting_for_onset(self._armed)
+        self._rewatch_ns = None
+        self.onset = (self._watch(self._armed)
+                      if self._onset_from_platform and self._armed is not None else None)
 
     def _restarted(self, stamp_ns: int, last_ns: int) -> bool:
         """A CoM stamp went back. After :data:`RESTART_SAMPLES` consecutive such samples, each
@@ -323,17 +347,24 @@ class Monitor:
         pos = (float(position[0]), float(position[1]), float(position[2]))
         vel = (float(velocity[0]), float(velocity[1]), float(velocity[2]))
         self._platform.append((stamp_ns, pos, vel))
-        if self.trial.awaiting_onset:
-            self._detect_onset(stamp_ns, vel)
+        if self._onset_from_platform:
+            self._follow_onset(stamp_ns, vel)
         return True
 
     def on_trial_start(self, stamp_ns: int, profile_name: str = "") -> bool:
         """The trigger: ``stamp_ns`` is time zero; a non-empty name arms that profile first.
 
-        Returns False (and suppresses margins until the next valid trigger) if the name is
-        unknown.
+        With ``onset.source: platform`` the trigger only arms (and starts watching for the
+        platform's movement); time zero comes from the detected onset.
+
+        Returns False if the trigger is unusable: an unknown profile name (margins are then
+        suppressed until the next valid trigger), or, in platform mode, a profile whose
+        movement cannot be detected (nothing changes). Both are counted as faults.
         """
         self.received["trial_start"] += 1
+        if (self._restart_run and self._last_com_ns is not None
+                and stamp_ns < self._last_com_ns - RESTART_JUMP_NS):
+            self.reset("trial_start on the new time line of a restarted source")
         profile = self._armed
         if profile_name:
             profile = self.settings.profiles.get(profile_name)
@@ -342,30 +373,59 @@ class Monitor:
                             f"{profile_name!r}; known: {', '.join(self.settings.profiles)}")
                 self.trial = TrialState(suppressed=True)
                 self._trial_evaluator = self._evaluator
+                self.onset = None
                 return False
-        if self._onset_from_platform:
-            if profile is not None:
-                self._armed = profile
-                self._start_waiting_for_onset(profile)
+        if not self._onset_from_platform:
+            self._begin_trial(profile, stamp_ns)
             return True
-        self._begin_trial(profile, stamp_ns)
+        watch = None
+        if profile is not None:
+            try:
+                watch = self._watch(profile)
+            except ConfigurationError as exc:
+                self._fault("onset_undetectable", stamp_ns, f"{profile.name!r}: {exc.reason}")
+                return False
+            self._armed = profile
+        if self.trial.suppressed:
+            self.trial = TrialState()
+        self.onset = watch
+        self._rewatch_ns = None
         return True
 
     def _begin_trial(self, profile: Optional[PerturbationProfile], start_ns: int) -> None:
         self.trial = TrialState(profile=profile, start_ns=start_ns)
         self._trial_evaluator = self._evaluator.with_profile(profile or STATIONARY)
+        # a flag raised in the previous trial does not carry over
+        self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
 
-    def _start_waiting_for_onset(self, profile: PerturbationProfile) -> None:
-        self.trial = TrialState(profile=profile, awaiting_onset=True)
-        self._trial_evaluator = self._evaluator
-        self._onset_offset_s = onset_crossing_time(profile, self._onset_threshold)
-        self._onset_axes = [self.settings.lab_axes[a] for a in profile.axes]
+    def _watch(self, profile: PerturbationProfile) -> OnsetWatch:
+        """Prepare to detect ``profile``'s onset (raises ConfigurationError if it cannot be)."""
+        offset = onset_crossing_time(profile, self._onset_threshold)
+        return OnsetWatch(profile, offset, [self.settings.lab_axes[a] for a in profile.axes])
 
-    def _detect_onset(self, stamp_ns: int, vel: tuple) -> None:
-        speed = math.sqrt(sum((vel[i] * s) ** 2 for i, s in self._onset_axes))
-        if speed >= self._onset_threshold:
-            profile = self.trial.profile
-            self._begin_trial(profile, stamp_ns - int(round(self._onset_offset_s * 1e9)))
+    def _follow_onset(self, stamp_ns: int, vel: tuple) -> None:
+        """Platform mode: detect the onset; after a trial's end, watch for the next one."""
+        watch = self.onset
+        if watch is None:
+            if (self._rewatch_ns is not None and stamp_ns >= self._rewatch_ns
+                    and self._armed is not None):
+                self.onset = watch = self._watch(self._armed)
+                self._rewatch_ns = None
+            else:
+                return
+        speed = math.sqrt(sum((vel[i] * s) ** 2 for i, s in watch.axes))
+        if speed < self._onset_threshold:
+            watch.ready = True
+        elif watch.ready:
+            start = stamp_ns - int(round(watch.offset_s * 1e9))
+            self._begin_trial(watch.profile, start)
+            self.onset = None
+            self._rewatch_ns = start + int(round((watch.profile.end + 1.0) * 1e9))
+
+    @property
+    def awaiting_onset(self) -> bool:
+        """Platform mode: waiting for the platform to move."""
+        return self.onset is not None
 
     def on_bos_markers(self, stamp_ns: int, frame_id: str, points: Sequence[Vector3]) -> bool:
         """Foot markers (lab frame): the bounds become their extremes along each axis."""
@@ -427,6 +487,13 @@ class Monitor:
             if min(stamp_ns - t0, t1 - stamp_ns) > self._timeout_ns:
                 self._fault("platform_stale", stamp_ns, f"platform gap of {(t1 - t0) * 1e-9:.3f} s")
                 return None
+            if t1 - t0 > 2 * self._timeout_ns:
+                # too long a gap to interpolate across: extrapolate from the nearer sample
+                if stamp_ns - t0 <= t1 - stamp_ns:
+                    dt = (stamp_ns - t0) * 1e-9
+                    return tuple([p + v * dt for p, v in zip(p0, v0)]), v0
+                dt = (stamp_ns - t1) * 1e-9
+                return tuple([p + v * dt for p, v in zip(p1, v1)]), v1
             w = (stamp_ns - t0) / (t1 - t0)
             return (tuple([a + w * (b - a) for a, b in zip(p0, p1)]),
                     tuple([a + w * (b - a) for a, b in zip(v0, v1)]))
@@ -497,11 +564,14 @@ class Monitor:
     # -- reporting ---------------------------------------------------------------------------
 
     def trial_phase(self, now_ns: Optional[int] = None) -> str:
-        """'idle', 'suppressed', 'awaiting onset', 'before onset', 'perturbation' or 'after'."""
+        """'idle', 'suppressed', 'awaiting onset', 'running' (no profile, or no time given),
+        'before onset', 'perturbation' or 'after perturbation'."""
         trial = self.trial
         if trial.suppressed:
             return "suppressed"
-        if trial.awaiting_onset:
+        if self.onset is not None and (trial.start_ns is None or now_ns is None
+                                       or trial.profile is None or trial.profile.end is None
+                                       or (now_ns - trial.start_ns) * 1e-9 >= trial.profile.end):
             return "awaiting onset"
         if trial.start_ns is None:
             return "idle"

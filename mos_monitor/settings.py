@@ -25,8 +25,8 @@ from .model import (
 NODE_NAME = "mos_monitor"
 ParamValue = Union[bool, int, float, str, list]
 
-#: Lab-axis choices for ``axes.forward`` and ``axes.left``.
-LAB_AXES = ("x", "-x", "y", "-y")
+#: Lab-axis choices for ``axes.forward`` and ``axes.left`` (z too: Y-up motion-capture frames).
+LAB_AXES = ("x", "-x", "y", "-y", "z", "-z")
 #: Onset sources.
 ONSET_SOURCES = ("trigger", "platform")
 #: CoM message types.
@@ -97,7 +97,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "take the BoS bounds from the bos_markers topic (their extremes along each axis) "
               "instead of bos.*; until the first valid markers message the bos.* values are used"),
     ParamSpec("axes.forward", "x", "which lab axis points forward (anterior)", choices=LAB_AXES),
-    ParamSpec("axes.left", "y", "which lab axis points to the subject's left", choices=LAB_AXES),
+    ParamSpec("axes.left", "y",
+              "which lab axis points to the subject's left (in a right-handed lab frame: "
+              "up x forward; with z up and x forward that is y)", choices=LAB_AXES),
     ParamSpec("axes.enabled", ["sagittal"],
               "axes to compute: 'sagittal' (forward/backward margins) and/or 'frontal' "
               "(left/right margins)", choices=AXES),
@@ -278,11 +280,17 @@ class MonitorSettings:
 
 
 def _optional(values: Mapping[str, Any], name: str) -> Optional[float]:
+    """A measurement that may be "not measured" (exactly -1)."""
     value = float(values[name])
-    return None if value < 0.0 else value
+    if value == -1.0:
+        return None
+    if value < 0.0:
+        raise ConfigurationError(name, f"{value} is negative; give the measurement, or -1 for "
+                                       "'not measured' (then Winter's tables are used)")
+    return value
 
 
-def parse_lab_axis(name: str, value: str) -> tuple[int, float]:
+def parse_lab_axis(value: str) -> tuple[int, float]:
     """``'-y'`` → (1, -1.0)."""
     sign = -1.0 if value.startswith("-") else 1.0
     return "xyz".index(value.lstrip("-")), sign
@@ -313,8 +321,8 @@ def build_settings(
         ankle_height=_optional(values, "subject.ankle_height"),
         feet_mass=_optional(values, "subject.feet_mass"),
     )
-    forward = parse_lab_axis("axes.forward", values["axes.forward"])
-    left = parse_lab_axis("axes.left", values["axes.left"])
+    forward = parse_lab_axis(values["axes.forward"])
+    left = parse_lab_axis(values["axes.left"])
     if forward[0] == left[0]:
         raise ConfigurationError(
             "axes.left", f"{values['axes.left']!r} is the same lab axis as axes.forward "

@@ -334,3 +334,111 @@ def test_isolated_backward_stamps_do_not_reset():
     for k in range(5):
         assert m.on_com(BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.resets == 0
+
+
+# -- onset detected from the platform: several trials, arming, bad triggers ----------------------
+
+def platform_speed(t_rel: float) -> float:
+    """Planned speed of large_backward (time zero at t_rel = 0), m/s (backward = negative)."""
+    return float(np.interp(t_rel, [0, 2.0, 2.3, 2.6, 100], [0, 0, -0.9, 0, 0]))
+
+
+def drive_platform(m: Monitor, starts_ns: list[int], until_ns: int) -> list:
+    """Platform at 100 Hz following large_backward from each start; returns each new trial."""
+    trials, seen = [], None
+    t = BASE
+    while t < until_ns:
+        active = [s for s in starts_ns if s <= t]
+        v = platform_speed((t - active[-1]) * 1e-9) if active else 0.0
+        m.on_platform(t, "world", (0, 0, 0), (v, 0, 0))
+        if m.trial is not seen and m.trial.start_ns is not None:
+            seen = m.trial
+            trials.append(m.trial.start_ns)
+        t += 10 * MS
+    return trials
+
+
+def test_platform_onset_detects_every_trial_not_only_the_first():
+    m = make(**{"onset.source": "platform", "profile": "large_backward"})
+    starts = [BASE + 1000 * MS, BASE + 11_000 * MS, BASE + 21_000 * MS]
+    found = drive_platform(m, starts, BASE + 30_000 * MS)
+    assert len(found) == 3
+    for got, want in zip(found, starts):
+        assert abs(got - want) <= 10 * MS
+
+
+def test_platform_onset_disarmed_and_rearmed_between_trials():
+    m = make(**{"onset.source": "platform", "profile": "large_backward"})
+    m.arm("")
+    assert not m.awaiting_onset
+    assert drive_platform(m, [BASE + 1000 * MS], BASE + 8000 * MS) == []
+    m.arm("large_backward")
+    assert m.awaiting_onset and m.trial_phase() == "awaiting onset"
+    found = drive_platform(m, [BASE + 10_000 * MS], BASE + 16_000 * MS)
+    assert len(found) == 1
+
+
+def test_platform_mode_trigger_with_undetectable_profile_changes_nothing():
+    m = make(**{"onset.source": "platform", "profile": "large_backward",
+                "onset.velocity_threshold": 0.3})
+    watch = m.onset
+    # small_forward peaks at 0.219 m/s: it can never cross 0.3 m/s
+    assert not m.on_trial_start(BASE, "small_forward")
+    assert m.faults["onset_undetectable"].count == 1
+    assert m.onset is watch and m.armed_profile.name == "large_backward"
+
+
+def test_platform_mode_unnamed_trigger_ends_a_suppressed_trial():
+    m = make(**{"onset.source": "platform"})
+    assert not m.on_trial_start(BASE, "no_such_profile")
+    assert m.trial_phase() == "suppressed"
+    assert m.on_trial_start(BASE + MS)
+    assert m.trial_phase() == "idle"
+
+
+def test_step_flag_does_not_carry_over_into_the_next_trial():
+    m = make(**{"step.debounce_samples": 3})
+    t = BASE
+    m.on_trial_start(t, "small_forward")
+    for _ in range(5):                     # beyond the toe: flag raised after 3 samples
+        t += 10 * MS
+        feed_platform(m, t)
+        s = m.on_com(t, "world", (0.3, 0, 1), (0, 0, 0))
+    assert s.step_predicted
+    m.on_trial_start(t + MS, "small_forward")
+    t += 10 * MS
+    feed_platform(m, t)
+    s = m.on_com(t, "world", (0.0, 0, 1), (0, 0, 0))
+    assert not s.step_predicted and m.trial.first_step_ns is None
+
+
+def test_no_interpolation_across_a_platform_gap_longer_than_twice_the_timeout():
+    # 1 s between platform samples that disagree: interpolating would put the platform at
+    # 0.12 m 40 ms after the first one; extrapolating the first gives 0.02 m
+    m2 = make(**{"platform.timeout": 0.05})
+    feed_platform(m2, BASE, x=0.0, v=0.5)
+    feed_platform(m2, BASE + 1000 * MS, x=3.0, v=0.0)
+    s = m2.on_com(BASE + 40 * MS, "world", (0.1, 0, 1), (0.5, 0, 0))
+    assert s.position[0] == pytest.approx(0.1 - 0.02, abs=1e-12)
+    assert s.velocity[0] == pytest.approx(0.0, abs=1e-12)
+    s = m2.on_com(BASE + 970 * MS, "world", (3.0, 0, 1), (0.0, 0, 0))
+    assert s.position[0] == pytest.approx(0.0, abs=1e-12)   # from the newer sample (v = 0)
+    assert m2.on_com(BASE + 500 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+
+
+def test_a_trigger_on_the_new_time_line_of_a_restarted_source_is_kept():
+    m = make()
+
+    def sample(t_ns):
+        m.on_platform(t_ns, "world", (0, 0, 0), (0, 0, 0))
+        return m.on_com(t_ns, "world", (0.01, 0, 1), (0, 0, 0))
+
+    for k in range(100):
+        sample(BASE + k * 10 * MS)
+    back = BASE - 5000 * MS
+    sample(back)                                   # first sample of the new pass
+    assert m.on_trial_start(back + 5 * MS, "small_forward")
+    assert m.resets == 1 and m.trial.start_ns == back + 5 * MS
+    s = sample(back + 10 * MS)
+    s = sample(back + 20 * MS)
+    assert s is not None and s.t_trial == pytest.approx(0.015)

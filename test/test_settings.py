@@ -35,6 +35,7 @@ def test_every_parameter_has_a_description_and_a_consistent_default():
     ("axes.enabled", ["sagittal", "sagittal"], "twice"),
     ("axes.enabled", ["transverse"], "not one of"),
     ("onset.velocity_threshold", float("nan"), "finite"),
+    ("subject.ankle_height", -0.05, "negative"),
     ("no.such", 1, "unknown parameter"),
 ])
 def test_bad_values_name_the_parameter(name, value, words):
