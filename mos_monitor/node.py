@@ -407,14 +407,22 @@ class MonitorNode(Node):
     @_guarded
     def _on_trial_start(self, msg: Header) -> None:
         name = msg.frame_id
-        ok = self.monitor.on_trial_start(_stamp_ns(msg.stamp), name)
-        if ok:
-            self.get_logger().info(
-                f"trial start at {_stamp_ns(msg.stamp) * 1e-9:.3f} s, profile "
-                f"{(self.monitor.trial.profile.name if self.monitor.trial.profile else '(none)')}")
-        else:
+        stamp_ns = _stamp_ns(msg.stamp)
+        monitor = self.monitor
+        if monitor.on_trial_start(stamp_ns, name):
+            if monitor.awaiting_onset:
+                self.get_logger().info(f"trigger: profile {monitor.onset.profile.name}, waiting "
+                                       "for the platform to move")
+            else:
+                profile = monitor.trial.profile
+                self.get_logger().info(f"trial start at {stamp_ns * 1e-9:.3f} s, profile "
+                                       f"{profile.name if profile else '(none)'}")
+        elif monitor.trial.suppressed:
             self.get_logger().warn(f"trial_start names an unknown profile {name!r}; margins "
                                    "suppressed until the next valid trigger")
+        else:
+            self.get_logger().warn(f"trial_start names profile {name!r}, whose movement never "
+                                   "reaches onset.velocity_threshold; trigger ignored")
 
     @_guarded
     def _on_bos_markers(self, msg: PolygonStamped) -> None:
