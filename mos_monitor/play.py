@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import signal
 import sys
 import time
@@ -86,11 +87,14 @@ def main(argv: Optional[list[str]] = None) -> int:
     ros_start = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     own, ros_args = argv[:ros_start], argv[ros_start:]
     args = _parser().parse_args(own)
-    if not args.rate > 0.0:
-        print("play: --rate must be > 0", file=sys.stderr)
+    if not (math.isfinite(args.rate) and args.rate > 0.0):
+        print("play: --rate must be a finite number > 0", file=sys.stderr)
         return EXIT_USAGE
-    if args.start_offset < 0.0:
-        print("play: --start-offset must be >= 0", file=sys.stderr)
+    if not (math.isfinite(args.start_offset) and args.start_offset >= 0.0):
+        print("play: --start-offset must be a finite number >= 0", file=sys.stderr)
+        return EXIT_USAGE
+    if not (math.isfinite(args.wait_for_subscribers) and args.wait_for_subscribers >= 0.0):
+        print("play: --wait-for-subscribers must be a finite number >= 0", file=sys.stderr)
         return EXIT_USAGE
     try:
         bag = open_bag(args.bag)

@@ -43,6 +43,7 @@ import collections
 import math
 import os
 import secrets
+import signal
 import struct
 import sys
 import time
@@ -457,7 +458,8 @@ class _ChunkPacker:
         counts: dict[int, int] = collections.Counter()
         if n:
             parts.append(self._pack_samples(stamps, values))
-            start, end = int(stamps[0]), int(stamps[-1])
+            # min/max, not first/last: after a monitor restart the stamps go back in a batch
+            start, end = int(stamps.min()), int(stamps.max())
             rows = np.arange(n, dtype=np.uint64) * np.uint64(self.row)
             entries = np.empty((n, 2), dtype="<u8")
             entries[:, 0] = stamps
@@ -626,9 +628,12 @@ def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps:
     return "".join(out)
 
 
-def _csv_child(conn, path: str, header: str, fmt: str, fmt_no_trial: str,
+def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial: str,
                columns: list[int]) -> None:
     """The CSV formatter process: batches in, lines to ``path``; says 'ok' or the error."""
+    # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
+    # sees end-of-file (and the child ends) if the parent dies without saying goodbye
+    parent_end.close()
     try:
         with open(path, "w", encoding="utf-8", newline="") as f:
             f.write(header)
@@ -669,7 +674,7 @@ class CsvSink:
                 self.file.f.close()
                 # the child gets only the CSV's value columns, in CSV order
                 self.child = ctx.Process(target=_csv_child, daemon=True, args=(
-                    child, str(self.file.tmp), header, self.fmt, self.fmt_no_trial,
+                    child, parent, str(self.file.tmp), header, self.fmt, self.fmt_no_trial,
                     list(range(len(self.columns)))))
                 self.child.start()
                 child.close()
@@ -846,6 +851,12 @@ def replay_bag(job: Job) -> BagResult:
     except ConfigurationError as exc:
         result.code = EXIT_USAGE
         result.lines.append(f"{job.bag}: invalid configuration: {exc.field}: {exc.reason}")
+    except OSError as exc:      # disk full, permissions, ... (bad input data is a BagError)
+        where = Path(exc.filename) if isinstance(exc.filename, str) else None
+        writing = where is None or _inside(where, Path(job.out_dir))
+        result.code = EXIT_OUTPUT if writing else EXIT_UNUSABLE
+        result.lines.append(f"{job.bag}: cannot {'write the outputs' if writing else 'read'}: "
+                            f"{exc.strerror or exc}" + (f" ({where})" if where else ""))
     result.seconds = time.perf_counter() - t_start
     return result
 
@@ -1142,9 +1153,13 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
                 continue
             state["last_trigger"] = (name, stamp)
             ok = monitor.on_trial_start(stamp, "" if profile_override else name)
-            if not ok:
+            if not ok and monitor.trial.suppressed:
                 lines.append(f"  trigger at {stamp} ns names unknown profile {name!r}; margins "
                              "suppressed until the next trigger (use --profile NAME to override)")
+            elif not ok:
+                lines.append(f"  trigger at {stamp} ns ignored: "
+                             f"{monitor.faults['onset_undetectable'].last_detail} "
+                             "(lower onset.velocity_threshold or use onset.source trigger)")
         elif kind == MARKERS:
             try:
                 stamp, frame, points = cdr.decode_polygon_stamped(raw)
@@ -1276,11 +1291,18 @@ def _inside(path: Path, directory: Path) -> bool:
 
 
 def _unique_stems(bags: Sequence[Path]) -> list[str]:
-    stems, seen = [], collections.Counter()
+    """Output stems, one per bag, all different (``a``, ``a_2``, ...) and never ``summary``
+    (the name of the all-bags summary)."""
+    stems: list[str] = []
+    taken = {"summary"}
     for bag in bags:
         stem = bag.stem if bag.is_file() else bag.name
-        seen[stem] += 1
-        stems.append(stem if seen[stem] == 1 else f"{stem}_{seen[stem]}")
+        candidate, k = stem, 1
+        while candidate in taken:
+            k += 1
+            candidate = f"{stem}_{k}"
+        taken.add(candidate)
+        stems.append(candidate)
     return stems
 
 
@@ -1316,6 +1338,10 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
     except BagError as exc:
         err(str(exc))
         return EXIT_UNUSABLE
+    if not bags:
+        err(f"no bags to replay in {', '.join(args.bags)} (outputs under -o {out_dir} are never "
+            "taken for inputs)")
+        return EXIT_UNUSABLE
     stems = _unique_stems(bags)
     figure = not args.no_figure
     if not args.force:
@@ -1336,7 +1362,7 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
             import multiprocessing
             ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux")
                                               else "spawn")
-            with ctx.Pool(min(args.jobs, len(jobs))) as pool:
+            with ctx.Pool(min(args.jobs, len(jobs)), initializer=_worker_init) as pool:
                 for res in pool.imap(replay_bag, jobs):     # input order, whatever finishes first
                     _print_result(res, args.quiet, stdout, stderr)
                     results.append(res)
@@ -1346,6 +1372,9 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
                 _print_result(res, args.quiet, stdout, stderr)
                 results.append(res)
     except KeyboardInterrupt:
+        # serial bags clean up after themselves; --jobs workers are killed by the pool, so
+        # their temporary files are removed here
+        _remove_temporaries(out_dir, stems)
         err("interrupted; outputs of unfinished bags were discarded")
         return EXIT_INTERRUPTED
     trials = [t for r in results for t in r.trials]
@@ -1381,9 +1410,36 @@ def _print_result(res: BagResult, quiet: bool, stdout, stderr) -> None:
         print("  wrote " + ", ".join(res.outputs), file=stdout)
 
 
+def _worker_init() -> None:
+    """--jobs workers: Ctrl-C is the parent's to handle; SIGTERM (the pool ending them) kills
+    them quietly, and the parent removes what they left (:func:`_remove_temporaries`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _remove_temporaries(out_dir: Path, stems: Sequence[str]) -> None:
+    """Remove the temporary outputs (``.<name>.tmp-*``) of the given stems under ``out_dir``."""
+    import shutil
+    if not out_dir.is_dir():
+        return
+    for stem in stems:
+        for tmp in out_dir.glob(f".{stem}*.tmp-*"):
+            if tmp.is_dir():
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                tmp.unlink(missing_ok=True)
+
+
+def _terminate(signum, frame) -> None:
+    """SIGTERM behaves like Ctrl-C: unfinished outputs are discarded, temporary files removed
+    (forked --jobs workers inherit this handler, so they clean up too)."""
+    raise KeyboardInterrupt
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console entry point ``replay``."""
     args = list(sys.argv[1:] if argv is None else argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         return run(args)
     except KeyboardInterrupt:

@@ -134,9 +134,13 @@ class RosArgs:
         return resolved
 
     def merge(self, other: "RosArgs") -> None:
-        """Append ``other``'s rules after this one's (``other`` wins for parameters)."""
-        self.remaps.extend(other.remaps)
+        """Add ``other``'s rules; ``other`` wins: its remaps are tried first (first match
+        wins) and its parameters replace this one's, node-specific ones included."""
+        self.remaps[:0] = other.remaps
         self.params.update(other.params)
+        for values in self.node_params.values():
+            for name in other.params:
+                values.pop(name, None)
         for node, values in other.node_params.items():
             self.node_params.setdefault(node, {}).update(values)
         self.params_files.extend(other.params_files)

@@ -132,8 +132,10 @@ def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
     junk.write_bytes(b"not a bag at all")
     r = run_play(junk)
     assert r.returncode == 4 and "Traceback" not in r.stderr
-    r = run_play(BAG, "--rate", "0")
-    assert r.returncode == 2 and "--rate" in r.stderr
+    for option, value in (("--rate", "0"), ("--rate", "nan"), ("--start-offset", "nan"),
+                          ("--start-offset", "-1"), ("--wait-for-subscribers", "inf")):
+        r = run_play(BAG, option, value)
+        assert r.returncode == 2 and option in r.stderr and "Traceback" not in r.stderr
 
 
 def test_play_stops_cleanly_on_sigint(tmp_path):

@@ -214,3 +214,88 @@ def test_command_line_never_prints_a_traceback(tmp_path):
         assert res.returncode == code, res.stderr
         assert "Traceback" not in res.stderr + res.stdout
         assert res.stderr.strip()
+
+
+def sample_bags() -> Path:
+    return REPO / "bags"
+
+
+def test_same_named_bags_and_a_bag_named_summary_get_distinct_outputs(tmp_path):
+    import shutil
+    src = sample_bags() / "small_backward"
+    for parent, name in (("x", "a"), ("y", "a"), ("z", "a_2"), ("w", "summary")):
+        shutil.copytree(src, tmp_path / "in" / parent / name)
+    inputs = [tmp_path / "in" / p / n for p, n in (("x", "a"), ("y", "a"), ("z", "a_2"),
+                                                   ("w", "summary"))]
+    code, text = run(*inputs, "-o", tmp_path / "out", "--no-figure", "-q")
+    assert code == 0, text
+    names = sorted(p.name for p in (tmp_path / "out").glob("*.csv"))
+    assert names == ["a.csv", "a_2.csv", "a_2_2.csv", "a_2_2_summary.csv", "a_2_summary.csv",
+                     "a_summary.csv", "summary.csv", "summary_2.csv", "summary_2_summary.csv"]
+
+
+def test_output_inside_the_input_folder_is_a_clear_error(tmp_path):
+    import shutil
+    shutil.copytree(sample_bags() / "small_backward", tmp_path / "sess" / "t1")
+    # every bag of the folder lies under -o: nothing to replay, said so (not a silent exit 0)
+    code, text = run(tmp_path / "sess", "-o", tmp_path / "sess", "--no-figure", "-q")
+    assert code == 4 and "no bags to replay" in text
+
+
+def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
+    """A source that restarts (a looped recording) puts older stamps after newer ones."""
+    from mcap.reader import make_reader
+    from test_replay_bags import TS
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.highlevel import AnyReader
+    looped = tmp_path / "looped"
+    with AnyReader([sample_bags() / "small_backward"], default_typestore=TS) as reader:
+        msgs = [(c.topic, c.msgtype, t, raw) for c, t, raw in reader.messages()]
+    with Writer(looped, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+        for topic, msgtype, _, _ in msgs:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=TS)
+        # the recording, then its first half again: log times go on, the header stamps (in
+        # the raw bytes) start over, so the last stamp of the output is not the largest
+        start, end = msgs[0][2], msgs[-1][2]
+        for topic, _, t, raw in msgs:
+            w.write(conns[topic], t, raw)
+        for topic, _, t, raw in msgs:
+            if t < start + (end - start) // 2:
+                w.write(conns[topic], end + 1 + (t - start), raw)
+    code, text = run(looped, "-o", tmp_path / "out", "--no-figure", "-q")
+    assert code == 0, text
+    out = tmp_path / "out" / "looped_mos" / "looped_mos.mcap"
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        stamps = [m.log_time for _, _, m in reader.iter_messages(topics=["/mos_monitor/margin/min"],
+                                                                   log_time_order=False)]
+        assert len(stamps) > 1200
+        assert min(c.message_start_time for c in summary.chunk_indexes) <= min(stamps)
+        assert max(c.message_end_time for c in summary.chunk_indexes) >= max(stamps)
+        assert summary.statistics.message_end_time >= max(stamps)
+        assert summary.statistics.message_start_time <= min(stamps)
+
+
+def test_sigterm_with_jobs_leaves_no_temporary_files(tmp_path):
+    import shutil
+    import signal
+    import time
+    for k in range(12):
+        shutil.copytree(sample_bags() / "small_backward", tmp_path / "in" / f"b{k:02d}")
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen([sys.executable, "-m", "mos_monitor.replay", str(tmp_path / "in"),
+                             "-o", str(tmp_path / "out"), "-j", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    for line in proc.stdout:                  # wait until the first bag is written
+        if line.startswith("  wrote"):
+            break
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode in (130, 0), err
+    assert "Traceback" not in err
+    leftovers = [p.name for p in (tmp_path / "out").iterdir() if ".tmp-" in p.name]
+    assert leftovers == []

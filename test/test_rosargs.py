@@ -78,3 +78,26 @@ def test_ignored_options_are_recorded():
 def test_errors(argv, match):
     with pytest.raises(RosArgsError, match=match):
         parse_ros_args(argv)
+
+
+def test_options_outside_the_ros_args_section_override_it():
+    """replay's own -r/-p (outside --ros-args) win over the node command line inside it."""
+    from mos_monitor.rosargs import RosArgs, parse_ros_args
+    inside, _ = parse_ros_args(["--ros-args", "-r", "com:=/a", "-p", "mos_monitor:model:=sh",
+                                "-p", "compare_models:=false"])
+    outside = RosArgs()
+    outside.add_remap("com:=/b")
+    outside.add_param("model:=hof")
+    inside.merge(outside)
+    assert inside.resolve_topic("com", "mos_monitor") == "/b"
+    values = inside.parameters_for("mos_monitor")
+    assert values["model"] == "hof" and values["compare_models"] is False
+
+
+def test_replay_outside_remap_beats_the_section(tmp_path):
+    from mos_monitor import replay
+    args, ros = replay.parse_args(["bag", "--ros-args", "-r", "com:=/a", "--", "-r", "com:=/b",
+                                   "-p", "model:=hof", "--ros-args", "-p", "model:=sh"])
+    assert ros.resolve_topic("com", "mos_monitor") == "/b"
+    values, settings = replay.configuration(args, ros)
+    assert values["model"] == "hof"
