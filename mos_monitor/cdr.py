@@ -75,15 +75,10 @@ class CdrError(ValueError):
 
 # -- fallback through rosbags -------------------------------------------------------------------
 
-_TYPESTORE = None
-
-
 def _typestore():
-    global _TYPESTORE
-    if _TYPESTORE is None:
-        from rosbags.typesys import Stores, get_typestore
-        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-    return _TYPESTORE
+    # imported here: the live node uses this module and needs rosbags only for odd encodings
+    from .bagwrite import typestore
+    return typestore()
 
 
 def _generic(raw: bytes, msgtype: str):

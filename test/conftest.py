@@ -36,3 +36,14 @@ def repo() -> Path:
 def profiles_file(repo: Path) -> Path:
     """The shipped perturbation profiles."""
     return repo / "config" / "perturbations.yaml"
+
+
+@pytest.fixture(scope="session")
+def ros_context():
+    """rclpy initialised once in the test process (pytest keeps its own Ctrl-C handling)."""
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.signals import SignalHandlerOptions
+    if not rclpy.ok():
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    yield rclpy
+    rclpy.try_shutdown()

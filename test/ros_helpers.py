@@ -264,19 +264,3 @@ def parse_diagnostics(array: Any) -> dict[str, Status]:
     return {s.name: Status(s.level[0] if isinstance(s.level, bytes) else int(s.level),
                            s.message, {kv.key: kv.value for kv in s.values})
             for s in array.status}
-
-
-# -- pytest fixtures (import them into a test module to use them) -----------------------------
-
-import pytest  # noqa: E402
-
-
-@pytest.fixture(scope="session")
-def ros_context():
-    """rclpy initialised once in the test process (pytest keeps its own Ctrl-C handling)."""
-    rclpy = pytest.importorskip("rclpy")
-    from rclpy.signals import SignalHandlerOptions
-    if not rclpy.ok():
-        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    yield rclpy
-    rclpy.try_shutdown()

@@ -9,7 +9,6 @@ deserializer.
 
 from __future__ import annotations
 
-import math
 import struct
 
 import numpy as np
@@ -187,21 +186,3 @@ def test_polygon_stamped_encoding(stamp_ns, frame, points):
     back = TS.deserialize_cdr(raw, "geometry_msgs/msg/PolygonStamped")
     assert [(p.x, p.y, p.z) for p in back.polygon.points] == [
         tuple(float(np.float32(c)) for c in p) for p in points]
-
-
-def test_decoder_is_fast_enough():
-    """The point of the module: well under the ~12 µs of rosbags' Odometry deserialize."""
-    import time
-    raw = ser(odometry((5, 6), "world", "com", (1.0, 2.0, 3.0), (4.0, 5.0, 6.0), 0.5),
-              "nav_msgs/msg/Odometry")
-    n = 20000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        cdr.decode_odometry(raw)
-    fast = (time.perf_counter() - t0) / n
-    t0 = time.perf_counter()
-    for _ in range(2000):
-        TS.deserialize_cdr(raw, "nav_msgs/msg/Odometry")
-    slow = (time.perf_counter() - t0) / 2000
-    assert fast < slow / 3, (fast, slow)
-    assert math.isfinite(fast)

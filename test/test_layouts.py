@@ -14,7 +14,7 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.parameter import Parameter  # noqa: E402
 
 from mos_monitor.node import MonitorNode  # noqa: E402
-from ros_helpers import ros_context  # noqa: E402,F401
+
 
 pytestmark = pytest.mark.ros
 

@@ -16,7 +16,7 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from mos_monitor.monitor import FAULTS  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, ros_context, write_params,
+    NodeProcess, TestRos, odometry, parse_diagnostics, write_params,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -31,7 +31,7 @@ from mos_monitor.model import MODELS, all_constants, axis_margins  # noqa: E402
 from mos_monitor.monitor import FAULTS  # noqa: E402
 from mos_monitor.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, reliable_qos, ros_context, trigger,
+    NodeProcess, TestRos, odometry, parse_diagnostics, reliable_qos, trigger,
     write_params,
 )
 

@@ -25,7 +25,7 @@ from mos_monitor.node import (  # noqa: E402
 )
 from mos_monitor.settings import PARAMETERS, build_settings  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
-from ros_helpers import ros_context, trigger, write_params  # noqa: E402,F401
+from ros_helpers import trigger, write_params  # noqa: E402
 from ros_helpers import odometry as odometry_msg  # noqa: E402
 
 pytestmark = pytest.mark.ros

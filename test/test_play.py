@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import csv
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
-from ros_helpers import (  # noqa: F401  (ros_context is a fixture)
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, reliable_qos, ros_context,
+from ros_helpers import (
+    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, reliable_qos,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

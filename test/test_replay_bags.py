@@ -84,7 +84,6 @@ def write_trial_bag(path: Path, profile: str = "small_backward", *, trials: int 
     c_step = conn("/sim/step", "std_msgs/msg/Header") if step_at is not None else None
     base = np.array([1.5, 0.8, 0.12])
     offset = np.zeros(3)
-    n_per = int(round(trial_s * rate_hz))
     first = prof.start or 0.0
     for k in range(trials):
         trig_ns = T0 + int(round((lead_s + k * trial_s) * 1e9))

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64, Header  # noqa: E402
 from mos_monitor.monitor import Monitor  # noqa: E402
 from mos_monitor.settings import build_settings, load_params_file  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, ros_context, trigger,
+    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, trigger,
 )
 
 S = 1_000_000_000

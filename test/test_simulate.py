@@ -7,7 +7,6 @@ with rosbags and with the mcap library; the shipped sample bags must equal what
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

@@ -25,7 +25,7 @@ from typing import Mapping, NamedTuple, Optional, Sequence
 import numpy as np
 
 from .errors import ConfigurationError, require_finite
-from .perturbation import AXES, CompiledSchedule, PerturbationProfile, STATIONARY, AxisSchedule
+from .perturbation import AXES, PerturbationProfile, STATIONARY, AxisSchedule
 from .subject import MODELS, PendulumConstants, Subject, all_constants
 
 
