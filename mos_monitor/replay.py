@@ -941,7 +941,18 @@ def _replay(job: Job, result: BagResult) -> None:
                 note = "input salvaged: see the replay's report"
                 trial.note = f"{trial.note}; {note}" if trial.note else note
             _rewrite_summaries(writers, result.trials)
-        outputs = [w.close() if isinstance(w, OutputBag) else w.commit() for w in writers]
+        outputs = []
+        try:
+            for w in writers:
+                outputs.append(w.close() if isinstance(w, OutputBag) else w.commit())
+        except BaseException:
+            # an output could not be put in place (it appeared meanwhile, the disk filled):
+            # remove the temporaries of those not yet committed; the ones already renamed
+            # are complete files and stay, and the message lists them
+            for w in writers[len(outputs):]:
+                w.abort()
+            result.outputs.extend(str(p) for p in outputs)
+            raise
         result.outputs.extend(str(p) for p in outputs)
         if lost:
             result.code = EXIT_SALVAGED

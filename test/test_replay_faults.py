@@ -299,3 +299,21 @@ def test_sigterm_with_jobs_leaves_no_temporary_files(tmp_path):
     assert "Traceback" not in err
     leftovers = [p.name for p in (tmp_path / "out").iterdir() if ".tmp-" in p.name]
     assert leftovers == []
+
+
+def test_a_failing_commit_leaves_no_temporary_files(tmp_path, monkeypatch):
+    """An output that cannot be put in place at the end (it appeared meanwhile, the disk
+    filled): exit 5, and nothing half-done is left under a temporary name."""
+    original = replay.AtomicFile.commit
+
+    def commit(self):
+        if self.path.name.endswith("_summary.txt"):
+            raise replay.OutputError(f"{self.path}: exists already (use --force)")
+        return original(self)
+
+    monkeypatch.setattr(replay.AtomicFile, "commit", commit)
+    out = tmp_path / "out"
+    code, text = run(sample_bags() / "small_backward", "-o", out, "-q")
+    assert code == 5, text
+    assert "exists already" in text
+    assert [p.name for p in out.iterdir() if ".tmp-" in p.name] == []
