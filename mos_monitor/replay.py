@@ -1358,6 +1358,9 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
     if not args.force:
         existing = [str(p) for stem in stems for p in output_paths(out_dir, stem, figure).values()
                     if p.exists()]
+        if figure and args.all_figures:
+            existing += [str(p) for stem in stems for p in sorted(
+                out_dir.glob(f"{stem}_trial*.png"))]
         if len(bags) > 1:
             existing += [str(out_dir / n) for n in ("summary.csv", "summary.txt")
                          if (out_dir / n).exists()]

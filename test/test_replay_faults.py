@@ -317,3 +317,12 @@ def test_a_failing_commit_leaves_no_temporary_files(tmp_path, monkeypatch):
     assert code == 5, text
     assert "exists already" in text
     assert [p.name for p in out.iterdir() if ".tmp-" in p.name] == []
+
+
+def test_existing_per_trial_figures_are_found_before_anything_is_read(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "small_backward_trial2.png").write_bytes(b"an earlier run")
+    code, text = run(sample_bags() / "small_backward", "-o", out, "--all-figures", "-q")
+    assert code == 5 and "small_backward_trial2.png" in text
+    assert sorted(p.name for p in out.iterdir()) == ["small_backward_trial2.png"]
