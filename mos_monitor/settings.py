@@ -101,8 +101,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "which lab axis points to the subject's left (in a right-handed lab frame: "
               "up x forward; with z up and x forward that is y)", choices=LAB_AXES),
     ParamSpec("axes.enabled", ["sagittal"],
-              "axes to compute: 'sagittal' (forward/backward margins) and/or 'frontal' "
-              "(left/right margins)", choices=AXES),
+              "axes to compute: 'sagittal' (forward/backward margins, always) and "
+              "optionally 'frontal' (left/right margins)", choices=AXES),
     ParamSpec("lab_frame", "world",
               "frame_id the com, platform and bos_markers messages must carry; samples in "
               "another frame are rejected and counted; '' accepts any frame"),
@@ -328,6 +328,11 @@ def build_settings(
             "axes.left", f"{values['axes.left']!r} is the same lab axis as axes.forward "
             f"{values['axes.forward']!r}; they must be perpendicular")
     axes = tuple(a for a in AXES if a in values["axes.enabled"])
+    if "sagittal" not in axes:
+        # DESIGN §2/§3: ~/margin/forward, ~/margin/backward and their CSV columns always exist
+        raise ConfigurationError(
+            "axes.enabled", "the sagittal axis is always computed; list it, and add 'frontal' "
+            "for left/right margins")
     bounds_all = {}
     for axis, (upper, lower) in {"sagittal": ("bos.forward", "bos.backward"),
                                  "frontal": ("bos.left", "bos.right")}.items():

@@ -34,6 +34,7 @@ def test_every_parameter_has_a_description_and_a_consistent_default():
     ("compare_models", 1, "true or false"),
     ("axes.enabled", ["sagittal", "sagittal"], "twice"),
     ("axes.enabled", ["transverse"], "not one of"),
+    ("axes.enabled", ["frontal"], "sagittal axis is always computed"),
     ("onset.velocity_threshold", float("nan"), "finite"),
     ("subject.ankle_height", -0.05, "negative"),
     ("no.such", 1, "unknown parameter"),
