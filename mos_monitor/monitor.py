@@ -267,6 +267,11 @@ class Monitor:
             # no detected trial running; otherwise the watch starts when it ends (on_platform)
             self.onset = watch
 
+    @property
+    def primary(self) -> int:
+        """Index in :data:`MODELS` of the primary model."""
+        return self._primary
+
     def set_primary(self, model: str) -> None:
         """Change the primary model (takes effect with the next sample)."""
         self._primary = MODELS.index(model)

@@ -57,11 +57,11 @@ from std_msgs.msg import Bool, Float64, Header
 
 from . import cdr
 from .diagnostics import DiagnosticsReporter, StatusRecord
-from .model import MODELS, Bounds, ConfigurationError, load_profiles
+from .model import MODELS, ConfigurationError, load_profiles
 from .monitor import AXIS_DIRECTIONS, Monitor, MonitorSample
 from .settings import (
     NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, build_settings, check_value,
-    load_params_file, package_config_dir,
+    load_params_file, package_config_dir, static_bounds,
 )
 
 #: Frame of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
@@ -118,15 +118,6 @@ def parameter_descriptor(spec: ParamSpec, choices: Optional[Sequence[str]] = Non
     elif spec.minimum is not None or spec.maximum is not None:
         desc.additional_constraints = f"from {spec.minimum} to {spec.maximum}"
     return desc
-
-
-def _bounds_from(values: dict[str, Any]) -> dict[str, Bounds]:
-    for upper, lower in (("bos.forward", "bos.backward"), ("bos.left", "bos.right")):
-        if not values[upper] > values[lower]:
-            raise ConfigurationError(
-                upper, f"{values[upper]} m must be greater than {lower} = {values[lower]} m")
-    return {"sagittal": Bounds(values["bos.forward"], values["bos.backward"]),
-            "frontal": Bounds(values["bos.left"], values["bos.right"])}
 
 
 def params_files(args: Sequence[str]) -> list[str]:
@@ -246,7 +237,6 @@ class MonitorNode(Node):
         self.settings: MonitorSettings = build_settings(values, profiles=profiles)
         self.monitor = Monitor(self.settings)
         self._values = dict(self.settings.values)
-        self._primary = self.settings.primary
         self._last_step: Optional[bool] = None
         self._diag = DiagnosticsReporter()
 
@@ -297,7 +287,7 @@ class MonitorNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_steps(False)
         self.get_logger().info(
-            f"ready: primary model {MODELS[self._primary]}, axes {', '.join(axes)}, armed "
+            f"ready: primary model {MODELS[self.monitor.primary]}, axes {', '.join(axes)}, armed "
             f"profile {self.settings['profile'] or '(none)'}, onset {self.settings['onset.source']},"
             f" com {self.settings['com.msg_type']}, "
             f"{'reliable' if self.settings['qos.reliable'] else 'best-effort'} inputs")
@@ -360,7 +350,7 @@ class MonitorNode(Node):
                     value = list(value)
                 changes[p.name] = check_value(p.name, value)
             new = {**self._values, **changes}
-            bounds = _bounds_from(new) if any(n in changes for n in _BOS_PARAMS) else None
+            bounds = static_bounds(new) if any(n in changes for n in _BOS_PARAMS) else None
             if "profile" in changes:
                 self.monitor.arm(changes["profile"])  # validates; the last step that may fail
         except ConfigurationError as exc:
@@ -369,7 +359,6 @@ class MonitorNode(Node):
             return SetParametersResult(successful=False,
                                        reason=f"{type(exc).__name__}: {exc}")
         if "model" in changes:
-            self._primary = MODELS.index(changes["model"])
             self.monitor.set_primary(changes["model"])
         if "step.debounce_samples" in changes:
             self.monitor.set_debounce(changes["step.debounce_samples"])
@@ -444,7 +433,7 @@ class MonitorNode(Node):
 
     def _publish(self, sample: MonitorSample, sec: int, nanosec: int) -> None:
         margins = sample.margins
-        primary = self._primary
+        primary = sample.primary
         pm = margins[primary]
         step = sample.step[primary]
         self._primary_out.publish(pm, step)
@@ -504,7 +493,7 @@ class MonitorNode(Node):
         """The statuses for the period that just ended (also used by tests)."""
         now_ns = self.get_clock().now().nanoseconds
         records = self._diag.report(self.monitor, elapsed_s, step_predicted=self._last_step,
-                                    now_ns=now_ns, primary=MODELS[self._primary])
+                                    now_ns=now_ns, primary=MODELS[self.monitor.primary])
         if self.internal_errors:
             records.append(StatusRecord(
                 2, "mos_monitor: node", f"{self.internal_errors} unexpected errors in callbacks",

@@ -296,6 +296,18 @@ def parse_lab_axis(value: str) -> tuple[int, float]:
     return "xyz".index(value.lstrip("-")), sign
 
 
+def static_bounds(values: Mapping[str, Any]) -> dict[str, Bounds]:
+    """The ``bos.*`` parameters as :class:`Bounds` per axis (checked: upper > lower)."""
+    out = {}
+    for axis, (upper, lower) in {"sagittal": ("bos.forward", "bos.backward"),
+                                 "frontal": ("bos.left", "bos.right")}.items():
+        if values[upper] <= values[lower]:
+            raise ConfigurationError(
+                upper, f"{values[upper]} m must be greater than {lower} = {values[lower]} m")
+        out[axis] = Bounds(values[upper], values[lower])
+    return out
+
+
 def build_settings(
     overrides: Mapping[str, Any] | None = None,
     profiles: Mapping[str, PerturbationProfile] | None = None,
@@ -333,13 +345,7 @@ def build_settings(
         raise ConfigurationError(
             "axes.enabled", "the sagittal axis is always computed; list it, and add 'frontal' "
             "for left/right margins")
-    bounds_all = {}
-    for axis, (upper, lower) in {"sagittal": ("bos.forward", "bos.backward"),
-                                 "frontal": ("bos.left", "bos.right")}.items():
-        if values[upper] <= values[lower]:
-            raise ConfigurationError(
-                upper, f"{values[upper]} m must be greater than {lower} = {values[lower]} m")
-        bounds_all[axis] = Bounds(values[upper], values[lower])
+    bounds_all = static_bounds(values)
     path = Path(values["profiles_file"]) if values["profiles_file"] else (
         package_config_dir() / "perturbations.yaml")
     if profiles is None:
