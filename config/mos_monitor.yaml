@@ -33,6 +33,9 @@ mos_monitor:
       velocity_cutoff: 6.0     # Hz, point input only
     platform:
       timeout: 0.05            # s
+      max_wait: 0.03           # s, a CoM sample waits this long for its platform partner
+    trigger:
+      max_offset: 10.0         # s, triggers further from the input stamps are refused
     step:
       debounce_samples: 1
     qos:

@@ -1,21 +1,34 @@
 """The per-sample pipeline shared by the live node and the bag replay (no ROS import).
 
-Both drivers turn messages into plain numbers and call the same four methods of
-:class:`Monitor` in arrival order:
+Both drivers turn messages into plain numbers and call the same methods of :class:`Monitor`
+in arrival order, each with the time the message was received (``recv_ns``: the node's
+steady clock live, the bag's log time in replay):
 
 * :meth:`Monitor.on_platform` — platform position/velocity in the lab frame;
+* :meth:`Monitor.on_com` — one CoM sample;
 * :meth:`Monitor.on_trial_start` — the trigger (time zero, optional profile name);
 * :meth:`Monitor.on_bos_markers` — optional foot markers;
-* :meth:`Monitor.on_com` — one CoM sample → one :class:`MonitorSample` (all three models), or
-  ``None`` when the sample cannot be computed. The reason is then counted in
-  :attr:`Monitor.faults` and shown in the diagnostics: a bad sample publishes nothing rather
-  than a wrong number.
+* :meth:`Monitor.poll` — time passes (the node's timer); :meth:`Monitor.flush` — the input
+  ends (end of the bag, the node stops).
 
-What it does with a CoM sample: moves it into the BoS (platform) frame with the platform state
-interpolated at the CoM stamp (never with a platform sample further than ``platform.timeout``
-away), projects it on the enabled axes, evaluates every model with
-:class:`~mos_monitor.model.MarginEvaluator`, debounces the step flag per model and tracks the
-trial minimum.
+Every computed CoM sample goes, as one :class:`MonitorSample` (all three models), to the
+``emit`` callback given to the Monitor, in CoM stamp order. A sample that cannot be computed
+emits nothing; the reason is counted in :attr:`Monitor.faults` (and shown in the diagnostics
+and the replay's report): a bad sample publishes nothing rather than a wrong number.
+
+Time alignment: a CoM sample is computed with the platform state **at its own stamp**: the
+platform sample of the same stamp, or the interpolation between the platform samples just
+before and after it (:class:`~mos_monitor.pairing.PlatformTrack`). The two streams come from
+independent drivers and arrive in either order, so a CoM sample whose later platform
+neighbour has not arrived yet waits for it, up to ``platform.max_wait`` of receive time. Only
+past that deadline is the platform extrapolated from its newest sample (counted as
+``platform_extrapolated``), or the sample dropped when that sample is further than
+``platform.timeout`` away (``platform_stale``). The trial and BoS a sample is computed for
+are those in force when it *arrived*, so waiting changes no number but the platform state.
+
+Stamps are checked against the receive clock (:class:`~mos_monitor.stamps.StampGuard`): a
+stamp far ahead of its stream's time line, or going back, is rejected without becoming the
+reference for the samples after it.
 """
 
 from __future__ import annotations
@@ -23,43 +36,96 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
 from .model import MODELS, Bounds, ConfigurationError, MarginEvaluator, ModelMargins
 from .model.perturbation import STATIONARY, PerturbationProfile
+from .pairing import EXTRAPOLATED, PlatformTrack
 from .settings import MonitorSettings
+from .stamps import StampGuard, Verdict
 
 #: Output names of the two directions of each axis: (upper bound side, lower bound side).
 AXIS_DIRECTIONS = {"sagittal": ("forward", "backward"), "frontal": ("left", "right")}
 
 Vector3 = Sequence[float]
 
-#: A CoM stamp this far (ns) behind the previous one, ...
-RESTART_JUMP_NS = 1_000_000_000
-#: ... for this many samples in a row (increasing among themselves), means the source restarted.
-RESTART_SAMPLES = 3
+#: CoM samples that may wait for their platform partner at once; beyond, the oldest is
+#: computed at once (as if its deadline had passed).
+MAX_WAITING = 1000
 
 #: Every fault the monitor counts, with the text the diagnostics show for it.
 FAULTS: dict[str, str] = {
     "com_nonfinite": "CoM message with NaN or inf fields",
     "com_stamp_backwards": "CoM stamp older than the previous one",
     "com_stamp_duplicate": "CoM stamp equal to the previous one",
+    "com_stamp_ahead": "CoM stamp far ahead of the CoM stream's time line (a wild stamp)",
     "com_frame": "CoM frame_id is not lab_frame",
     "com_velocity_warmup": "CoM velocity not yet estimated (point input needs two samples)",
     "platform_missing": "no platform sample received yet",
     "platform_stale": "nearest platform sample further than platform.timeout",
+    "platform_extrapolated": "computed with the platform extrapolated from its nearest sample: "
+                             "none on the other side of the CoM stamp within platform.max_wait",
     "platform_nonfinite": "platform message with NaN or inf fields",
     "platform_stamp_backwards": "platform stamp not newer than the previous one",
+    "platform_stamp_ahead": "platform stamp far ahead of the platform stream's time line "
+                            "(a wild stamp)",
     "platform_frame": "platform frame_id is not lab_frame",
     "trigger_unknown_profile": "trial_start names an unknown profile; margins suppressed until "
                                "the next valid trigger",
     "onset_undetectable": "trial_start names a profile whose movement never reaches "
                           "onset.velocity_threshold; trigger ignored",
+    "trigger_implausible": "trial_start stamp too far from the input stamps "
+                           "(trigger.max_offset): trigger refused",
     "trial_suppressed": "CoM sample during a trial whose profile is unknown",
     "bos_markers_invalid": "bos_markers message unusable (frame, NaN, or not spanning an axis)",
 }
+
+#: Faults after which the sample is still computed (a warning, not a rejection).
+COMPUTED_FAULTS = frozenset({"platform_extrapolated"})
+
+
+class _Debounce:
+    """A flag that follows ``value`` only after ``n`` consecutive samples agree."""
+
+    __slots__ = ("n", "state", "run")
+
+    def __init__(self, n: int) -> None:
+        self.n, self.state, self.run = n, False, 0
+
+    def update(self, value: bool) -> bool:
+        if value == self.state:
+            self.run = 0
+        else:
+            self.run += 1
+            if self.run >= self.n:
+                self.state, self.run = value, 0
+        return self.state
+
+
+@dataclass(eq=False)
+class TrialState:
+    """One trial: its profile, time zero, step flags and running minimum per model.
+
+    A new one starts at every trigger (or detected onset) and at a reset; the state before the
+    first trigger is a trial too, with no start (static BoS). Compared by identity.
+    """
+
+    profile: Optional[PerturbationProfile] = None
+    start_ns: Optional[int] = None
+    suppressed: bool = False
+    #: per model: (ξmin, stamp_ns) of the lowest margin seen in this trial
+    minimum: list = field(default_factory=lambda: [(math.inf, 0)] * len(MODELS))
+    first_step_ns: Optional[int] = None
+    #: computed CoM samples of this trial (with a start)
+    samples: int = 0
+    #: CoM samples of this trial that could not be computed
+    rejected: int = 0
+    #: the debounced step flag of each model (a flag never carries over into the next trial)
+    debounce: list = field(default_factory=list)
+    #: 0 for the monitor's first trial state, then 1, 2, ... in the order they began
+    number: int = 0
 
 
 @dataclass(slots=True)
@@ -74,6 +140,7 @@ class MonitorSample:
         margins: one :class:`ModelMargins` per model, in :data:`MODELS` order.
         step: the debounced step-predicted flag per model, in :data:`MODELS` order.
         primary: index of the primary model.
+        trial: the trial the sample belongs to (the one in force when it arrived).
     """
 
     stamp_ns: int
@@ -83,6 +150,7 @@ class MonitorSample:
     margins: tuple[ModelMargins, ...]
     step: tuple[bool, ...]
     primary: int
+    trial: TrialState
 
     @property
     def primary_margins(self) -> ModelMargins:
@@ -105,19 +173,6 @@ class Fault:
 
 
 @dataclass
-class TrialState:
-    """The current trial: its profile, time zero and running minimum per model."""
-
-    profile: Optional[PerturbationProfile] = None
-    start_ns: Optional[int] = None
-    suppressed: bool = False
-    #: per model: (ξmin, stamp_ns) of the lowest margin seen in this trial
-    minimum: list = field(default_factory=lambda: [(math.inf, 0)] * len(MODELS))
-    first_step_ns: Optional[int] = None
-    samples: int = 0
-
-
-@dataclass
 class OnsetWatch:
     """Waiting for the platform to move (``onset.source: platform``).
 
@@ -133,24 +188,6 @@ class OnsetWatch:
     offset_s: float
     axes: list
     ready: bool = False
-
-
-class _Debounce:
-    """A flag that follows ``value`` only after ``n`` consecutive samples agree."""
-
-    __slots__ = ("n", "state", "run")
-
-    def __init__(self, n: int) -> None:
-        self.n, self.state, self.run = n, False, 0
-
-    def update(self, value: bool) -> bool:
-        if value == self.state:
-            self.run = 0
-        else:
-            self.run += 1
-            if self.run >= self.n:
-                self.state, self.run = value, 0
-        return self.state
 
 
 class _VelocityEstimator:
@@ -202,17 +239,30 @@ class Monitor:
 
     Args:
         settings: validated configuration (:func:`~mos_monitor.settings.build_settings`).
+        emit: called with every computed :class:`MonitorSample`, in CoM stamp order, from
+            within whichever input call completed it.
     """
 
-    def __init__(self, settings: MonitorSettings) -> None:
+    def __init__(self, settings: MonitorSettings,
+                 emit: Callable[[MonitorSample], object]) -> None:
         self.settings = settings
+        self.emit = emit
         self.faults: dict[str, Fault] = {name: Fault() for name in FAULTS}
         self.received = {"com": 0, "platform": 0, "trial_start": 0, "bos_markers": 0}
         self.published = 0
         self.resets = 0
         self.last_reset_reason = ""
-        self._platform: deque[tuple[int, tuple, tuple]] = deque(maxlen=256)
         self._timeout_ns = int(round(settings["platform.timeout"] * 1e9))
+        self._wait_ns = int(round(settings["platform.max_wait"] * 1e9))
+        self._track = PlatformTrack(self._timeout_ns)
+        #: CoM samples waiting for their platform partner:
+        #: (stamp, deadline, lab position, lab velocity, trial, evaluator)
+        self._waiting: deque[tuple] = deque()
+        self._com_guard = StampGuard()
+        self._platform_guard = StampGuard()
+        self._trigger_max_ns = int(round(settings["trigger.max_offset"] * 1e9))
+        #: (stamp, profile name) of a trigger on an unconfirmed new time line
+        self._held_trigger: Optional[tuple[int, str]] = None
         self._lab_frame = settings["lab_frame"]
         self._point_input = settings["com.msg_type"] == "point"
         self._velocity = _VelocityEstimator(settings["com.velocity_cutoff"])
@@ -221,17 +271,13 @@ class Monitor:
         self._armed = settings.profile
         self._onset_from_platform = settings["onset.source"] == "platform"
         self._onset_threshold = settings["onset.velocity_threshold"]
-        self._last_com_ns: Optional[int] = None
-        self._last_platform_ns: Optional[int] = None
-        self._restart_run = 0
-        self._restart_last_ns = 0
         self._primary = settings.primary
         self._debounce_n = int(settings["step.debounce_samples"])
-        self.trial = TrialState()
         self._evaluator = MarginEvaluator(settings.subject, self._bounds, STATIONARY,
                                           settings.axes)
         self._trial_evaluator = self._evaluator
-        self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
+        self._trials_begun = -1
+        self.trial = self._new_trial()
         #: the onset being waited for (onset.source platform), or None
         self.onset: Optional[OnsetWatch] = None
         #: platform mode: stamp after which the next onset is watched for (end of the trial)
@@ -279,8 +325,11 @@ class Monitor:
     def set_debounce(self, samples: int) -> None:
         """Change the debounce length; the flags keep their state."""
         self._debounce_n = int(samples)
-        for d in self._debounce:
-            d.n = self._debounce_n
+        trials = {id(self.trial): self.trial}
+        trials.update((id(w[4]), w[4]) for w in self._waiting)
+        for trial in trials.values():
+            for d in trial.debounce:
+                d.n = self._debounce_n
 
     def set_static_bounds(self, bounds: dict[str, Bounds]) -> None:
         """Replace the static BoS bounds (the bos.* parameters)."""
@@ -292,6 +341,13 @@ class Monitor:
         self._trial_evaluator = self._evaluator.with_profile(
             self.trial.profile or STATIONARY)
 
+    def _new_trial(self, profile: Optional[PerturbationProfile] = None,
+                   start_ns: Optional[int] = None, suppressed: bool = False) -> TrialState:
+        self._trials_begun += 1
+        return TrialState(profile=profile, start_ns=start_ns, suppressed=suppressed,
+                          debounce=[_Debounce(self._debounce_n) for _ in MODELS],
+                          number=self._trials_begun)
+
     # -- inputs ------------------------------------------------------------------------------
 
     def _fault(self, name: str, stamp_ns: int, detail: str = "") -> None:
@@ -301,42 +357,37 @@ class Monitor:
         fault.last_stamp_ns = stamp_ns
         fault.last_detail = detail
 
-    def reset(self, reason: str) -> None:
-        """Forget filters, buffers and the trial (e.g. the clock jumped back: a looped bag)."""
-        self._platform.clear()
+    def reset(self, reason: str, *, keep_platform: bool = False) -> None:
+        """Compute what is waiting, then forget filters, buffers and the trial (e.g. the clock
+        jumped back: a looped bag). ``keep_platform``: the platform stream is on the new time
+        line already; keep its samples."""
+        self.flush()
+        if not keep_platform:
+            self._track.clear()
+            self._platform_guard.reset()
+        self._com_guard.reset()
         self._velocity.reset()
-        self._last_com_ns = self._last_platform_ns = None
-        self._restart_run = 0
-        self.trial = TrialState()
+        self.trial = self._new_trial()
         self._trial_evaluator = self._evaluator
-        self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
         self.resets += 1
         self.last_reset_reason = reason
         self._rewatch_ns = None
         self.onset = (self._watch(self._armed)
                       if self._onset_from_platform and self._armed is not None else None)
 
-    def _restarted(self, stamp_ns: int, last_ns: int) -> bool:
-        """A CoM stamp went back. After :data:`RESTART_SAMPLES` consecutive such samples, each
-        more than :data:`RESTART_JUMP_NS` behind the old time line and increasing among
-        themselves, the source has restarted (a bag looped without /clock, a mocap system
-        restarted): reset and go on with the new time line. Returns True after a reset."""
-        if last_ns - stamp_ns < RESTART_JUMP_NS or (
-                self._restart_run and stamp_ns <= self._restart_last_ns):
-            self._restart_run = 0
-            return False
-        self._restart_run += 1
-        self._restart_last_ns = stamp_ns
-        if self._restart_run < RESTART_SAMPLES:
-            return False
-        self.reset(f"CoM stamps jumped back by {(last_ns - stamp_ns) * 1e-9:.3f} s for "
-                   f"{RESTART_SAMPLES} samples in a row: the source restarted (a looped bag?)")
-        return True
-
-    def on_platform(self, stamp_ns: int, frame_id: str, position: Vector3,
-                    velocity: Vector3) -> bool:
-        """One platform sample (lab frame, m and m/s). Returns False if it was rejected."""
+    def on_platform(self, stamp_ns: int, frame_id: str, position: Vector3, velocity: Vector3,
+                    recv_ns: Optional[int] = None) -> bool:
+        """One platform sample (lab frame, m and m/s), received at ``recv_ns`` (default: its
+        stamp). Returns False if it was rejected."""
         self.received["platform"] += 1
+        now = stamp_ns if recv_ns is None else recv_ns
+        ok = self._take_platform(stamp_ns, frame_id, position, velocity, now)
+        if self._waiting:
+            self._release(now)
+        return ok
+
+    def _take_platform(self, stamp_ns: int, frame_id: str, position: Vector3,
+                       velocity: Vector3, now: int) -> bool:
         if self._lab_frame and frame_id != self._lab_frame:
             self._fault("platform_frame", stamp_ns, f"frame_id {frame_id!r}, expected "
                         f"{self._lab_frame!r}")
@@ -344,19 +395,31 @@ class Monitor:
         if not _finite(position, velocity):
             self._fault("platform_nonfinite", stamp_ns)
             return False
-        if self._last_platform_ns is not None and stamp_ns <= self._last_platform_ns:
-            self._fault("platform_stamp_backwards", stamp_ns,
-                        f"{(self._last_platform_ns - stamp_ns) * 1e-9:.6f} s before the previous")
-            return False
-        self._last_platform_ns = stamp_ns
+        guard = self._platform_guard
+        previous = guard.stamp_ns
+        verdict = guard.check(stamp_ns, now)
+        if verdict is not Verdict.OK:
+            if verdict is Verdict.AHEAD:
+                self._fault("platform_stamp_ahead", stamp_ns, f"{(stamp_ns - previous) * 1e-9:+.6f}"
+                            " s after the previous platform stamp")
+                return False
+            if verdict is Verdict.DUPLICATE or verdict is Verdict.BACKWARDS:
+                self._fault("platform_stamp_backwards", stamp_ns,
+                            f"{(previous - stamp_ns) * 1e-9:.6f} s before the previous")
+                return False
+            if verdict is Verdict.NEW_LINE_BACK:
+                # the old samples are ahead of the new time line: what waits needs them
+                self.flush()
+                self._track.clear()
         pos = (float(position[0]), float(position[1]), float(position[2]))
         vel = (float(velocity[0]), float(velocity[1]), float(velocity[2]))
-        self._platform.append((stamp_ns, pos, vel))
+        self._track.add(stamp_ns, pos, vel)
         if self._onset_from_platform:
             self._follow_onset(stamp_ns, vel)
         return True
 
-    def on_trial_start(self, stamp_ns: int, profile_name: str = "") -> bool:
+    def on_trial_start(self, stamp_ns: int, profile_name: str = "",
+                       recv_ns: Optional[int] = None) -> bool:
         """The trigger: ``stamp_ns`` is time zero; a non-empty name arms that profile first.
 
         With ``onset.source: platform`` the trigger only arms (and starts watching for the
@@ -367,16 +430,39 @@ class Monitor:
         movement cannot be detected (nothing changes). Both are counted as faults.
         """
         self.received["trial_start"] += 1
-        if (self._restart_run and self._last_com_ns is not None
-                and stamp_ns < self._last_com_ns - RESTART_JUMP_NS):
-            self.reset("trial_start on the new time line of a restarted source")
+        if self._waiting and recv_ns is not None:
+            self._release(recv_ns)
+        reference = self._com_guard.stamp_ns
+        if reference is None:
+            reference = self._platform_guard.stamp_ns
+        candidate = self._com_guard.candidate_ns
+        if candidate is not None and reference is not None and \
+                abs(stamp_ns - candidate) < min(abs(stamp_ns - reference), self._trigger_max_ns):
+            # on the time line the CoM stamps may be moving to: apply it if they do
+            self._held_trigger = (stamp_ns, profile_name)
+            return True
+        if reference is not None and abs(stamp_ns - reference) > self._trigger_max_ns:
+            self._fault("trigger_implausible", stamp_ns,
+                        f"stamp {stamp_ns * 1e-9:.3f} s is {(stamp_ns - reference) * 1e-9:+.3f} s "
+                        f"from the input stamps (trigger.max_offset "
+                        f"{self._trigger_max_ns * 1e-9:g} s)")
+            return False
+        return self._apply_trigger(stamp_ns, profile_name)
+
+    @property
+    def trigger_held(self) -> bool:
+        """A trigger waits for the CoM stamps' new time line to be confirmed."""
+        return self._held_trigger is not None
+
+    def _apply_trigger(self, stamp_ns: int, profile_name: str) -> bool:
+        self._held_trigger = None
         profile = self._armed
         if profile_name:
             profile = self.settings.profiles.get(profile_name)
             if profile is None:
                 self._fault("trigger_unknown_profile", stamp_ns,
                             f"{profile_name!r}; known: {', '.join(self.settings.profiles)}")
-                self.trial = TrialState(suppressed=True)
+                self.trial = self._new_trial(suppressed=True)
                 self._trial_evaluator = self._evaluator
                 self.onset = None
                 return False
@@ -392,16 +478,14 @@ class Monitor:
                 return False
             self._armed = profile
         if self.trial.suppressed:
-            self.trial = TrialState()
+            self.trial = self._new_trial()
         self.onset = watch
         self._rewatch_ns = None
         return True
 
     def _begin_trial(self, profile: Optional[PerturbationProfile], start_ns: int) -> None:
-        self.trial = TrialState(profile=profile, start_ns=start_ns)
+        self.trial = self._new_trial(profile, start_ns)
         self._trial_evaluator = self._evaluator.with_profile(profile or STATIONARY)
-        # a flag raised in the previous trial does not carry over
-        self._debounce = [_Debounce(self._debounce_n) for _ in MODELS]
 
     def _watch(self, profile: PerturbationProfile) -> OnsetWatch:
         """Prepare to detect ``profile``'s onset (raises ConfigurationError if it cannot be)."""
@@ -443,10 +527,10 @@ class Monitor:
         if len(points) < 2 or not all(_finite(p) for p in points):
             self._fault("bos_markers_invalid", stamp_ns, "fewer than 2 points, or NaN/inf")
             return False
-        platform = self._platform_at(stamp_ns)
-        if platform is None:
+        ppos, _, how, detail = self._track.state_at(stamp_ns)
+        if ppos is None:
+            self._fault(how, stamp_ns, f"bos_markers: {detail}" if detail else "bos_markers")
             return False
-        ppos = platform[0]
         bounds = {}
         for axis, (i, s) in zip(self.settings.axes, self._axes):
             coords = [s * (p[i] - ppos[i]) for p in points]
@@ -461,100 +545,123 @@ class Monitor:
             self._rebuild_evaluators()
         return True
 
-    def _platform_at(self, stamp_ns: int) -> Optional[tuple[tuple, tuple]]:
-        """Platform (position, velocity) at ``stamp_ns``: interpolated, or extrapolated with
-        its velocity by at most ``platform.timeout``; None (and a fault counted) otherwise."""
-        buf = self._platform
-        if not buf:
-            self._fault("platform_missing", stamp_ns)
-            return None
-        newest = buf[-1]
-        if newest[0] == stamp_ns:          # the usual case: mocap and platform share a clock tick
-            return newest[1], newest[2]
-        # Newest sample at or before the stamp (the CoM is usually at or just after the newest).
-        for k in range(len(buf) - 1, -1, -1):
-            if buf[k][0] <= stamp_ns:
-                break
-        else:
-            k = -1
-        if k == -1:
-            t1, p1, v1 = buf[0]
-            gap = t1 - stamp_ns
-            if gap > self._timeout_ns:
-                self._fault("platform_stale", stamp_ns, f"nearest platform sample "
-                            f"{gap * 1e-9:.3f} s later")
-                return None
-            dt = -gap * 1e-9
-            return tuple(p + v * dt for p, v in zip(p1, v1)), v1
-        t0, p0, v0 = buf[k]
-        if k + 1 < len(buf):
-            t1, p1, v1 = buf[k + 1]
-            if min(stamp_ns - t0, t1 - stamp_ns) > self._timeout_ns:
-                self._fault("platform_stale", stamp_ns, f"platform gap of {(t1 - t0) * 1e-9:.3f} s")
-                return None
-            if t1 - t0 > 2 * self._timeout_ns:
-                # too long a gap to interpolate across: extrapolate from the nearer sample
-                if stamp_ns - t0 <= t1 - stamp_ns:
-                    dt = (stamp_ns - t0) * 1e-9
-                    return tuple([p + v * dt for p, v in zip(p0, v0)]), v0
-                dt = (stamp_ns - t1) * 1e-9
-                return tuple([p + v * dt for p, v in zip(p1, v1)]), v1
-            w = (stamp_ns - t0) / (t1 - t0)
-            return (tuple([a + w * (b - a) for a, b in zip(p0, p1)]),
-                    tuple([a + w * (b - a) for a, b in zip(v0, v1)]))
-        gap = stamp_ns - t0
-        if gap > self._timeout_ns:
-            self._fault("platform_stale", stamp_ns, f"newest platform sample {gap * 1e-9:.3f} s old")
-            return None
-        dt = gap * 1e-9
-        return tuple([p + v * dt for p, v in zip(p0, v0)]), v0
-
     def on_com(self, stamp_ns: int, frame_id: str, position: Vector3,
-               velocity: Optional[Vector3] = None) -> Optional[MonitorSample]:
-        """One CoM sample (lab frame, m and m/s) → the margins, or None if it is unusable.
+               velocity: Optional[Vector3] = None, recv_ns: Optional[int] = None) -> bool:
+        """One CoM sample (lab frame, m and m/s), received at ``recv_ns`` (default: its stamp).
 
         ``velocity`` is required for Odometry input and ignored (estimated) for point input.
+        Returns False if the sample was rejected at once; True if it was computed (emitted)
+        or waits for its platform partner.
         """
         self.received["com"] += 1
+        now = stamp_ns if recv_ns is None else recv_ns
+        ok = self._take_com(stamp_ns, frame_id, position, velocity, now, self.trial)
+        if not ok:
+            self.trial.rejected += 1
+        if self._waiting:
+            self._release(now)
+        return ok
+
+    def _take_com(self, stamp_ns: int, frame_id: str, position: Vector3,
+                  velocity: Optional[Vector3], now: int, trial: TrialState) -> bool:
         if self._lab_frame and frame_id != self._lab_frame:
             self._fault("com_frame", stamp_ns, f"frame_id {frame_id!r}, expected "
                         f"{self._lab_frame!r}")
-            return None
+            return False
         if not (_finite(position) if self._point_input else _finite(position, velocity)):
             self._fault("com_nonfinite", stamp_ns)
-            return None
-        last = self._last_com_ns
-        if last is not None and stamp_ns <= last:
-            if stamp_ns == last:
+            return False
+        guard = self._com_guard
+        previous = guard.stamp_ns
+        verdict = guard.check(stamp_ns, now)
+        if self._held_trigger is not None and guard.candidate_ns is None \
+                and verdict is Verdict.OK:
+            self._fault("trigger_implausible", self._held_trigger[0],
+                        "on a time line the CoM stamps did not move to; discarded")
+            self._held_trigger = None
+        if verdict is not Verdict.OK:
+            if verdict is Verdict.AHEAD:
+                self._fault("com_stamp_ahead", stamp_ns, f"{(stamp_ns - previous) * 1e-9:+.6f}"
+                            " s after the previous CoM stamp")
+                return False
+            if verdict is Verdict.DUPLICATE:
                 self._fault("com_stamp_duplicate", stamp_ns)
-                return None
-            self._fault("com_stamp_backwards", stamp_ns,
-                        f"{(last - stamp_ns) * 1e-9:.6f} s before the previous")
-            if not self._restarted(stamp_ns, last):
-                return None
-        self._restart_run = 0
-        trial = self.trial
+                return False
+            if verdict is Verdict.BACKWARDS:
+                self._fault("com_stamp_backwards", stamp_ns,
+                            f"{(previous - stamp_ns) * 1e-9:.6f} s before the previous")
+                return False
+            if verdict is Verdict.NEW_LINE_BACK:
+                held = self._held_trigger
+                newest = self._track.newest_ns
+                self.reset(f"CoM stamps jumped back by {(previous - stamp_ns) * 1e-9:.3f} s "
+                           "and stayed on the new time line: the source restarted (a looped "
+                           "bag?)", keep_platform=newest is not None
+                           and newest - stamp_ns <= guard.tolerance_ns)
+                self._com_guard.check(stamp_ns, now)       # the first stamp of the new line
+                if held is not None:
+                    self._apply_trigger(*held)
+                trial = self.trial
         if trial.suppressed:
             self._fault("trial_suppressed", stamp_ns)
-            return None
-        platform = self._platform_at(stamp_ns)
-        if platform is None:
-            # not accepted: a sample with a wild stamp (no platform near it) must not make the
-            # following good samples look like stamps going backwards
-            return None
-        self._last_com_ns = stamp_ns
+            return False
         if self._point_input:
             velocity = self._velocity.update(stamp_ns, position)
             if velocity is None:
                 self._fault("com_velocity_warmup", stamp_ns)
-                return None
-        ppos, pvel = platform
+                return False
+        if not self._waiting and self._track.covers(stamp_ns):
+            self._compute(stamp_ns, position, velocity, trial, self._trial_evaluator)
+        else:
+            self._waiting.append((stamp_ns, now + self._wait_ns, position, velocity, trial,
+                                  self._trial_evaluator))
+        return True
+
+    # -- pairing -----------------------------------------------------------------------------
+
+    def poll(self, recv_ns: int) -> None:
+        """Time has passed (no message): compute the waiting samples whose deadline is over."""
+        if self._waiting:
+            self._release(recv_ns)
+
+    def flush(self) -> None:
+        """Compute every waiting sample now, with what the platform stream has given (the end
+        of a bag, the node stops, a reset)."""
+        waiting = self._waiting
+        while waiting:
+            self._compute(*_without_deadline(waiting.popleft()))
+
+    @property
+    def waiting(self) -> int:
+        """CoM samples waiting for their platform partner."""
+        return len(self._waiting)
+
+    def _release(self, now: int) -> None:
+        """Compute the waiting samples, oldest first, whose platform partner has arrived or
+        whose deadline is over."""
+        waiting, track = self._waiting, self._track
+        while waiting:
+            head = waiting[0]
+            if not (track.covers(head[0]) or now >= head[1] or len(waiting) > MAX_WAITING):
+                return
+            waiting.popleft()
+            self._compute(*_without_deadline(head))
+
+    def _compute(self, stamp_ns: int, position: Vector3, velocity: Vector3, trial: TrialState,
+                 evaluator: MarginEvaluator) -> None:
+        ppos, pvel, how, detail = self._track.state_at(stamp_ns)
+        if ppos is None:
+            self._fault(how, stamp_ns, detail)
+            trial.rejected += 1
+            return
+        if how is EXTRAPOLATED:
+            self._fault("platform_extrapolated", stamp_ns, detail)
         axes = self._axes
         rel_pos = tuple([s * (position[i] - ppos[i]) for i, s in axes])
         rel_vel = tuple([s * (velocity[i] - pvel[i]) for i, s in axes])
         t_trial = None if trial.start_ns is None else (stamp_ns - trial.start_ns) * 1e-9
-        margins = self._trial_evaluator.evaluate(t_trial, rel_pos, rel_vel)
-        step = tuple([d.update(m.min < 0.0) for d, m in zip(self._debounce, margins)])
+        margins = evaluator.evaluate(t_trial, rel_pos, rel_vel)
+        step = tuple([d.update(m.min < 0.0) for d, m in zip(trial.debounce, margins)])
         if trial.start_ns is not None:
             trial.samples += 1
             minimum = trial.minimum
@@ -564,7 +671,8 @@ class Monitor:
             if trial.first_step_ns is None and step[self._primary]:
                 trial.first_step_ns = stamp_ns
         self.published += 1
-        return MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, margins, step, self._primary)
+        self.emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, margins, step,
+                                self._primary, trial))
 
     # -- reporting ---------------------------------------------------------------------------
 
@@ -586,6 +694,11 @@ class Monitor:
         if t < trial.profile.start:
             return "before onset"
         return "perturbation" if t < trial.profile.end else "after perturbation"
+
+
+def _without_deadline(entry: tuple) -> tuple:
+    stamp, _deadline, position, velocity, trial, evaluator = entry
+    return stamp, position, velocity, trial, evaluator
 
 
 def onset_crossing_time(profile: PerturbationProfile, threshold: float,

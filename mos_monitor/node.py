@@ -235,7 +235,10 @@ class MonitorNode(Node):
             load_params_file(path, self.get_name())
         values, profiles = self._declare_parameters()
         self.settings: MonitorSettings = build_settings(values, profiles=profiles)
-        self.monitor = Monitor(self.settings)
+        self.monitor = Monitor(self.settings, self._publish)
+        #: the receive clock, ns: the steady clock (it never jumps, and it runs when
+        #: use_sim_time has no /clock); the Monitor's waits and stamp checks are on it
+        self.receive_clock: Callable[[], int] = time.monotonic_ns
         self._values = dict(self.settings.values)
         self._last_step: Optional[bool] = None
         self._diag = DiagnosticsReporter()
@@ -283,8 +286,13 @@ class MonitorNode(Node):
                 nanoseconds=-int(CLOCK_JUMP_BACK_S * 1e9)), on_clock_change=True),
             post_callback=self._on_clock_jump)
         self._diag_last = time.monotonic()
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.settings["diagnostics.period"], self._on_diagnostics_timer,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+                          clock=steady)
+        # CoM samples wait (platform.max_wait) for their platform partner; when the platform
+        # stream stops, this timer ends the wait
+        self.create_timer(min(0.05, max(0.005, self.settings["platform.max_wait"] / 2)),
+                          self._on_pairing_timer, clock=steady)
         self._publish_steps(False)
         self.get_logger().info(
             f"ready: primary model {MODELS[self.monitor.primary]}, axes {', '.join(axes)}, armed "
@@ -376,36 +384,51 @@ class MonitorNode(Node):
     def _on_com_odometry(self, data: bytes) -> None:
         """A serialized nav_msgs/Odometry on ``com``."""
         stamp_ns, frame, position, velocity = parse_odometry(data)
-        sample = self.monitor.on_com(stamp_ns, frame, position, velocity)
-        if sample is not None:
-            self._publish(sample, *divmod(stamp_ns, 1_000_000_000))
+        self.monitor.on_com(stamp_ns, frame, position, velocity, self.receive_clock())
 
     @_guarded
     def _on_com_point(self, msg: PointStamped) -> None:
         header = msg.header
         p = msg.point
-        sample = self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id, (p.x, p.y, p.z))
-        if sample is not None:
-            self._publish(sample, header.stamp.sec, header.stamp.nanosec)
+        self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id, (p.x, p.y, p.z), None,
+                            self.receive_clock())
 
     @_guarded
     def _on_platform(self, data: bytes) -> None:
         """A serialized nav_msgs/Odometry on ``platform``."""
-        self.monitor.on_platform(*parse_odometry(data))
+        stamp_ns, frame, position, velocity = parse_odometry(data)
+        self.monitor.on_platform(stamp_ns, frame, position, velocity, self.receive_clock())
+
+    @_guarded
+    def _on_pairing_timer(self) -> None:
+        self.monitor.poll(self.receive_clock())
+
+    def flush(self) -> None:
+        """Publish what still waits for its platform partner (the node is stopping)."""
+        self.monitor.flush()
 
     @_guarded
     def _on_trial_start(self, msg: Header) -> None:
         name = msg.frame_id
         stamp_ns = _stamp_ns(msg.stamp)
         monitor = self.monitor
-        if monitor.on_trial_start(stamp_ns, name):
-            if monitor.awaiting_onset:
+        refused = monitor.faults["trigger_implausible"].count
+        if monitor.on_trial_start(stamp_ns, name, self.receive_clock()):
+            if monitor.trigger_held:
+                self.get_logger().warn(
+                    f"trigger at {stamp_ns * 1e-9:.3f} s is on the time line the CoM stamps "
+                    "are moving to; applied once that time line is confirmed")
+            elif monitor.awaiting_onset:
                 self.get_logger().info(f"trigger: profile {monitor.onset.profile.name}, waiting "
                                        "for the platform to move")
             else:
                 profile = monitor.trial.profile
                 self.get_logger().info(f"trial start at {stamp_ns * 1e-9:.3f} s, profile "
                                        f"{profile.name if profile else '(none)'}")
+        elif monitor.faults["trigger_implausible"].count > refused:
+            self.get_logger().error(
+                "trial_start refused: " + monitor.faults["trigger_implausible"].last_detail
+                + "; its header.stamp must be the trial's time zero on the CoM clock")
         elif monitor.trial.suppressed:
             self.get_logger().warn(f"trial_start names an unknown profile {name!r}; margins "
                                    "suppressed until the next valid trigger")
@@ -431,7 +454,9 @@ class MonitorNode(Node):
 
     # -- outputs -----------------------------------------------------------------------------
 
-    def _publish(self, sample: MonitorSample, sec: int, nanosec: int) -> None:
+    def _publish(self, sample: MonitorSample) -> None:
+        """Every output topic for one computed CoM sample (the Monitor's ``emit``)."""
+        sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
         margins = sample.margins
         primary = sample.primary
         pm = margins[primary]
@@ -601,6 +626,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   file=sys.stderr)
             return EXIT_CONFIG
         spin_until_stopped(node, stop, executor_kind)
+        node.flush()
         return 0
     finally:
         if node is not None:

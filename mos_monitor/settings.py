@@ -132,6 +132,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("platform.timeout", 0.05,
               "a CoM sample whose nearest platform sample is further away in time than this is "
               "not computed (stale platform), s", minimum=0.001, maximum=5.0),
+    ParamSpec("platform.max_wait", 0.03,
+              "how long a CoM sample waits for the platform sample at or after its own stamp "
+              "(the arrival skew of the two drivers), s, on the receive clock live and on log "
+              "time in replay; past it the platform is extrapolated from its newest sample "
+              "(counted as platform_extrapolated); 0 = never wait",
+              minimum=0.0, maximum=1.0),
+    ParamSpec("trigger.max_offset", 10.0,
+              "a trial_start whose stamp is further than this from the current CoM (or "
+              "platform) stamps is refused as implausible, s", minimum=0.1, maximum=3600.0),
     ParamSpec("step.debounce_samples", 1,
               "consecutive samples with xi_min < 0 (or >= 0) before ~/step_predicted changes; 1 = "
               "no debounce, the flag follows xi_min < 0 sample by sample",

@@ -17,7 +17,7 @@ T0 = 1000 * S
 
 @pytest.fixture
 def monitor(profiles_file):
-    return Monitor(build_settings({"profiles_file": str(profiles_file)}))
+    return Monitor(build_settings({"profiles_file": str(profiles_file)}), lambda sample: None)
 
 
 def feed(monitor: Monitor, n: int, *, start_ns: int = T0, dt_ns: int = 10_000_000,
@@ -77,7 +77,15 @@ def test_no_input_is_a_warning(monitor):
                                                   (0, 0, 0))),
     ("platform_nonfinite", lambda m, t: m.on_platform(t, "world", (0, math.inf, 0), (0, 0, 0))),
     ("platform_frame", lambda m, t: m.on_platform(t, "odom", (0, 0, 0), (0, 0, 0))),
-    ("platform_stale", lambda m, t: m.on_com(t + 2 * S, "world", (0.02, 0, 0.9), (0, 0, 0))),
+    ("com_stamp_ahead", lambda m, t: m.on_com(t + 3600 * S, "world", (0.02, 0, 0.9), (0, 0, 0),
+                                              t)),
+    ("platform_stamp_ahead", lambda m, t: m.on_platform(t + 9 * S, "world", (0, 0, 0), (0, 0, 0),
+                                                        t)),
+    ("platform_stale", lambda m, t: (m.on_com(t + 2 * S, "world", (0.02, 0, 0.9), (0, 0, 0)),
+                                     m.flush())),
+    ("platform_extrapolated", lambda m, t: (m.on_com(t, "world", (0.02, 0, 0.9), (0, 0, 0)),
+                                            m.flush())),
+    ("trigger_implausible", lambda m, t: m.on_trial_start(t + 3600 * S, "small_forward")),
     ("trigger_unknown_profile", lambda m, t: m.on_trial_start(t, "no_such_profile")),
 ])
 def test_each_fault_is_reported_with_its_text(monitor, kind, bad):
@@ -101,6 +109,7 @@ def test_each_fault_is_reported_with_its_text(monitor, kind, bad):
 def test_missing_platform_is_an_error(monitor):
     reporter = diag.DiagnosticsReporter()
     feed(monitor, 20, platform=False)
+    monitor.flush()
     inputs = by_name(reporter.report(monitor, 1.0))[diag.INPUTS]
     assert inputs.level == diag.ERROR
     assert "no margin computed from 20 CoM samples" in inputs.message
@@ -117,7 +126,8 @@ def test_last_detail_is_shown(monitor):
 
 
 def test_velocity_warmup_alone_keeps_ok(profiles_file):
-    m = Monitor(build_settings({"profiles_file": str(profiles_file), "com.msg_type": "point"}))
+    m = Monitor(build_settings({"profiles_file": str(profiles_file), "com.msg_type": "point"}),
+                lambda sample: None)
     reporter = diag.DiagnosticsReporter()
     feed(m, 50)
     inputs = by_name(reporter.report(m, 1.0))[diag.INPUTS]

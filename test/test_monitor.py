@@ -16,7 +16,24 @@ MS = 1_000_000
 
 
 def make(**overrides) -> Monitor:
-    return Monitor(build_settings(overrides))
+    """A Monitor whose emitted samples collect in its ``out`` list."""
+    out: list = []
+    m = Monitor(build_settings(overrides), out.append)
+    m.out = out
+    return m
+
+
+def com(m: Monitor, stamp: int, frame: str, pos, vel=None, recv=None, wait: bool = False):
+    """One CoM sample; returns the sample it gave, or None.
+
+    Unless ``wait``, whatever waits is computed at once (flush): then the sample is computed
+    with the platform samples given so far, as if its deadline had passed.
+    """
+    n = len(m.out)
+    m.on_com(stamp, frame, pos, vel, recv)
+    if not wait:
+        m.flush()
+    return next((s for s in m.out[n:] if s.stamp_ns == stamp), None)
 
 
 def feed_platform(m: Monitor, t_ns: int, x: float = 0.0, v: float = 0.0) -> None:
@@ -27,7 +44,7 @@ def test_margins_equal_the_evaluator_in_the_platform_frame():
     m = make(profile="large_backward")
     feed_platform(m, BASE, x=0.5, v=0.1)
     assert m.on_trial_start(BASE - 2000 * MS)  # trial started 2 s ago: inside the first pulse
-    sample = m.on_com(BASE, "world", (0.53, 0.2, 1.0), (0.35, 0.0, 0.0))
+    sample = com(m, BASE, "world", (0.53, 0.2, 1.0), (0.35, 0.0, 0.0))
     assert sample is not None
     assert sample.position == pytest.approx((0.03,), abs=1e-15)
     assert sample.velocity == pytest.approx((0.25,), abs=1e-15)
@@ -44,33 +61,35 @@ def test_platform_is_interpolated_between_bracketing_samples():
     m = make()
     feed_platform(m, BASE, x=0.0, v=0.0)
     feed_platform(m, BASE + 10 * MS, x=0.010, v=1.0)
-    s = m.on_com(BASE + 4 * MS, "world", (0.1, 0, 1), (0.5, 0, 0))
+    s = com(m, BASE + 4 * MS, "world", (0.1, 0, 1), (0.5, 0, 0))
     # the CoM sample is older than the newest platform sample: interpolate at 40 %
     assert s.position[0] == pytest.approx(0.1 - 0.004, abs=1e-12)
     assert s.velocity[0] == pytest.approx(0.5 - 0.4, abs=1e-12)
 
 
-def test_platform_is_extrapolated_with_its_velocity_within_the_timeout():
+def test_platform_is_extrapolated_with_its_velocity_within_the_timeout_and_counted():
     m = make(**{"platform.timeout": 0.05})
     feed_platform(m, BASE, x=0.1, v=0.5)
-    s = m.on_com(BASE + 20 * MS, "world", (0.3, 0, 1), (0.5, 0, 0))
+    s = com(m, BASE + 20 * MS, "world", (0.3, 0, 1), (0.5, 0, 0))
     assert s.position[0] == pytest.approx(0.3 - (0.1 + 0.5 * 0.02), abs=1e-12)
     assert s.velocity[0] == pytest.approx(0.0, abs=1e-12)
+    assert m.faults["platform_extrapolated"].count == 1
+    assert m.faults["platform_stale"].count == 0
 
 
 def test_stale_and_missing_platform_publish_nothing_and_are_counted():
     m = make(**{"platform.timeout": 0.05})
-    assert m.on_com(BASE, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["platform_missing"].count == 1
     feed_platform(m, BASE)
-    assert m.on_com(BASE + 51 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE + 51 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["platform_stale"].count == 1
     assert "0.051 s old" in m.faults["platform_stale"].last_detail
     # a gap in the platform stream: nearest sample 60 ms away on both sides
     feed_platform(m, BASE + 200 * MS)
-    assert m.on_com(BASE + 100 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE + 100 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["platform_stale"].count == 2
-    assert m.on_com(BASE + 190 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(m, BASE + 190 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
 
 
 @pytest.mark.parametrize("pos, vel", [
@@ -79,7 +98,7 @@ def test_stale_and_missing_platform_publish_nothing_and_are_counted():
 def test_nonfinite_com_is_rejected(pos, vel):
     m = make()
     feed_platform(m, BASE)
-    assert m.on_com(BASE, "world", pos, vel) is None
+    assert com(m, BASE, "world", pos, vel) is None
     assert m.faults["com_nonfinite"].count == 1
     assert m.published == 0
 
@@ -88,34 +107,34 @@ def test_nonfinite_platform_is_rejected_and_not_used():
     m = make()
     assert not m.on_platform(BASE, "world", (math.nan, 0, 0), (0, 0, 0))
     assert m.faults["platform_nonfinite"].count == 1
-    assert m.on_com(BASE, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["platform_missing"].count == 1
 
 
 def test_stamps_backwards_or_duplicated_are_rejected():
     m = make()
     feed_platform(m, BASE)
-    assert m.on_com(BASE + 2 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
-    assert m.on_com(BASE + 2 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
-    assert m.on_com(BASE + 1 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE + 2 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(m, BASE + 2 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE + 1 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["com_stamp_duplicate"].count == 1
     assert m.faults["com_stamp_backwards"].count == 1
     assert not m.on_platform(BASE, "world", (0, 0, 0), (0, 0, 0))
     assert m.faults["platform_stamp_backwards"].count == 1
-    assert m.on_com(BASE + 3 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(m, BASE + 3 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
 
 
 def test_frame_mismatch_is_rejected_and_empty_lab_frame_accepts_any():
     m = make()
     feed_platform(m, BASE)
-    assert m.on_com(BASE, "mocap", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE, "mocap", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["com_frame"].count == 1
     assert "'mocap'" in m.faults["com_frame"].last_detail
     assert not m.on_platform(BASE + MS, "odom", (0, 0, 0), (0, 0, 0))
     assert m.faults["platform_frame"].count == 1
     any_frame = make(lab_frame="")
     assert any_frame.on_platform(BASE, "odom", (0, 0, 0), (0, 0, 0))
-    assert any_frame.on_com(BASE, "mocap", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(any_frame, BASE, "mocap", (0, 0, 1), (0, 0, 0)) is not None
 
 
 def test_unknown_trigger_profile_suppresses_until_next_valid_trigger():
@@ -123,11 +142,11 @@ def test_unknown_trigger_profile_suppresses_until_next_valid_trigger():
     feed_platform(m, BASE)
     assert not m.on_trial_start(BASE, "large_sideways")
     assert "large_sideways" in m.faults["trigger_unknown_profile"].last_detail
-    assert m.on_com(BASE + MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m, BASE + MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.faults["trial_suppressed"].count == 1
     assert m.trial_phase() == "suppressed"
     assert m.on_trial_start(BASE + 2 * MS, "small_forward")
-    assert m.on_com(BASE + 3 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(m, BASE + 3 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
 
 
 def test_trigger_without_name_uses_the_armed_profile_and_arm_rejects_unknown():
@@ -147,7 +166,7 @@ def test_trigger_without_name_uses_the_armed_profile_and_arm_rejects_unknown():
 def test_before_any_trigger_the_bos_is_static_for_every_model():
     m = make(profile="large_backward")
     feed_platform(m, BASE)
-    s = m.on_com(BASE, "world", (0.05, 0, 1), (0.1, 0, 0))
+    s = com(m, BASE, "world", (0.05, 0, 1), (0.1, 0, 0))
     assert s.t_trial is None
     for mm in s.margins:
         assert mm.axes[0].bos_upper == 0.20 and mm.axes[0].bos_lower == -0.06
@@ -159,7 +178,7 @@ def test_debounce_needs_n_consecutive_samples_each_way():
     for k, x in enumerate([0.3, 0.3, 0.1, 0.3, 0.3, 0.3, 0.1, 0.1, 0.3, 0.1, 0.1, 0.1]):
         t = BASE + k * 10 * MS
         feed_platform(m, t)
-        flags.append(m.on_com(t, "world", (x, 0, 1), (0, 0, 0)).step_predicted)
+        flags.append(com(m, t, "world", (x, 0, 1), (0, 0, 0)).step_predicted)
     # x = 0.3 m is beyond the toe (0.20 m): xi_min < 0
     assert flags == [False, False, False, False, False, True, True, True, True, True, True, False]
 
@@ -172,7 +191,7 @@ def test_trial_minimum_and_first_step_are_tracked_per_trial():
     for k, x in enumerate(xs):
         t = BASE + (k + 1) * 10 * MS
         feed_platform(m, t)
-        m.on_com(t, "world", (x, 0, 1), (0, 0, 0))
+        com(m, t, "world", (x, 0, 1), (0, 0, 0))
     hof = m.trial.minimum[MODELS.index("hof")]
     assert hof[0] == pytest.approx(0.20 - 0.25, abs=1e-12)
     assert hof[1] == BASE + 30 * MS
@@ -185,14 +204,14 @@ def test_reset_forgets_buffers_and_trial_but_keeps_counts():
     m = make()
     feed_platform(m, BASE)
     m.on_trial_start(BASE, "sim_i")
-    m.on_com(BASE + MS, "world", (0, 0, 1), (0, 0, 0))
-    m.on_com(BASE, "world", (0, 0, 1), (0, 0, 0))
+    com(m, BASE + MS, "world", (0, 0, 1), (0, 0, 0))
+    com(m, BASE, "world", (0, 0, 1), (0, 0, 0))
     m.reset("clock jumped back")
     assert m.trial.start_ns is None and m.resets == 1
     assert m.faults["com_stamp_backwards"].count == 1
     # after the reset an older stamp is accepted again (looped bag)
     feed_platform(m, BASE - 100 * MS)
-    assert m.on_com(BASE - 100 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(m, BASE - 100 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
 
 
 def test_point_input_estimates_velocity_causally():
@@ -202,7 +221,7 @@ def test_point_input_estimates_velocity_causally():
     for k in range(200):
         t = BASE + k * 10 * MS
         feed_platform(m, t)
-        out.append(m.on_com(t, "world", (v_true * k * 0.01, 0, 1)))
+        out.append(com(m, t, "world", (v_true * k * 0.01, 0, 1)))
     assert out[0] is None and m.faults["com_velocity_warmup"].count == 1
     assert all(s is not None for s in out[1:])
     assert out[-1].velocity[0] == pytest.approx(v_true, rel=1e-9)
@@ -215,7 +234,7 @@ def test_point_velocity_delay_matches_the_stated_one():
     for k in range(400):
         t = BASE + k * 10 * MS
         feed_platform(m, t)
-        s = m.on_com(t, "world", (0.5 * a * (k * dt) ** 2, 0, 1))
+        s = com(m, t, "world", (0.5 * a * (k * dt) ** 2, 0, 1))
     lag = (a * (399 * dt) - s.velocity[0]) / a
     # first-order discrete filter: tau_d = tau·(1 + dt/tau)−… ; the continuous statement holds to
     # within one sample period
@@ -228,7 +247,7 @@ def test_markers_replace_the_static_bounds_in_the_platform_frame():
     feed_platform(m, BASE, x=1.0)
     pts = [(1.25, 0.1, 0.0), (0.92, -0.1, 0.0), (1.1, 0.0, 0.02)]
     assert m.on_bos_markers(BASE, "world", pts)
-    s = m.on_com(BASE, "world", (1.0, 0, 1), (0, 0, 0))
+    s = com(m, BASE, "world", (1.0, 0, 1), (0, 0, 0))
     ax = s.margins[0].axes[0]
     assert ax.bos_upper == pytest.approx(0.25) and ax.bos_lower == pytest.approx(-0.08)
     assert not m.on_bos_markers(BASE + MS, "world", [(1.0, 0, 0)])
@@ -240,7 +259,7 @@ def test_frontal_axis_and_lab_axis_mapping():
     m = make(**{"axes.enabled": ["sagittal", "frontal"], "axes.forward": "-y",
                 "axes.left": "x"})
     m.on_platform(BASE, "world", (0, 0, 0), (0, 0, 0))
-    s = m.on_com(BASE, "world", (0.05, -0.02, 1), (0.0, 0.0, 0))
+    s = com(m, BASE, "world", (0.05, -0.02, 1), (0.0, 0.0, 0))
     assert s.position == pytest.approx((0.02, 0.05))
     assert len(s.margins[0].axes) == 2
     assert s.margins[0].min == min(s.margins[0].axes[0].plus, s.margins[0].axes[0].minus,
@@ -276,13 +295,13 @@ def test_a_wild_future_stamp_does_not_poison_the_samples_after_it():
     m = make()
     for k in range(5):
         feed_platform(m, BASE + k * 10 * MS)
-        assert m.on_com(BASE + k * 10 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
-    # a corrupted stamp 30 s ahead: no platform sample near it, so it is rejected as stale ...
-    assert m.on_com(BASE + 30_000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
-    assert m.faults["platform_stale"].count == 1
+        assert com(m, BASE + k * 10 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    # a corrupted stamp 30 s ahead of the receive clock: rejected as a wild stamp ...
+    assert com(m, BASE + 30_000 * MS, "world", (0, 0, 1), (0, 0, 0), recv=BASE + 45 * MS) is None
+    assert m.faults["com_stamp_ahead"].count == 1
     # ... and the next good sample is not taken for a stamp going backwards
     feed_platform(m, BASE + 50 * MS)
-    assert m.on_com(BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
+    assert com(m, BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is not None
     assert m.faults["com_stamp_backwards"].count == 0
 
 
@@ -293,7 +312,7 @@ def test_any_single_nonfinite_component_is_caught(bad, where):
     feed_platform(m, BASE)
     values = [0.01, 0.0, 1.0, 0.1, 0.0, 0.0]
     values[where] = bad
-    assert m.on_com(BASE, "world", values[:3], values[3:]) is None
+    assert com(m, BASE, "world", values[:3], values[3:]) is None
     assert m.faults["com_nonfinite"].count == 1
     platform = [0.0] * 6
     platform[where] = bad
@@ -301,38 +320,58 @@ def test_any_single_nonfinite_component_is_caught(bad, where):
     assert m.faults["platform_nonfinite"].count == 1
 
 
-def test_a_restarted_source_resets_after_a_few_samples_of_the_new_time_line():
-    """A bag looped without /clock: both streams jump back by the bag's length."""
+def test_a_restarted_source_resets_once_the_new_time_line_is_confirmed():
+    """A bag looped without /clock: both streams jump back by the bag's length while the
+    receive clock goes on."""
     m = make()
 
-    def sample(t_ns):
-        m.on_platform(t_ns, "world", (0, 0, 0), (0, 0, 0))
-        return m.on_com(t_ns, "world", (0.01, 0, 1), (0, 0, 0))
+    def sample(t_ns, recv_ns):
+        m.on_platform(t_ns, "world", (0, 0, 0), (0, 0, 0), recv_ns)
+        return com(m, t_ns, "world", (0.01, 0, 1), (0, 0, 0), recv=recv_ns)
 
     m.on_trial_start(BASE, "small_forward")
     for k in range(100):
-        assert sample(BASE + k * 10 * MS) is not None
-    out = [sample(BASE - 5000 * MS + k * 10 * MS) for k in range(10)]   # 5 s earlier
-    # three samples are rejected as backwards; the third also resets the monitor and is then
-    # short of a platform sample on the new time line; from the fourth on the pass is computed
-    assert [s is None for s in out] == [True] * 3 + [False] * 7
+        assert sample(BASE + k * 10 * MS, BASE + k * 10 * MS) is not None
+    recv0 = BASE + 1000 * MS
+    out = [sample(BASE - 5000 * MS + k * 10 * MS, recv0 + k * 10 * MS) for k in range(30)]
+    # rejected until the new time line has lasted 0.2 s of receive time (21 samples); the
+    # one that confirms it resets the monitor and is computed once its platform is there
+    assert [s is None for s in out] == [True] * 20 + [False] * 10
     assert m.resets == 1 and "jumped back by" in m.last_reset_reason
-    assert m.faults["com_stamp_backwards"].count == 3
+    assert m.faults["com_stamp_backwards"].count == 20
     assert m.trial.start_ns is None            # the old trial is gone until the next trigger
+
+
+def test_a_single_wild_pair_cannot_fake_a_restart():
+    m = make()
+    for k in range(50):
+        t = BASE + k * 10 * MS
+        m.on_platform(t, "world", (0, 0, 0), (0, 0, 0), t)
+        assert com(m, t, "world", (0, 0, 1), (0, 0, 0), recv=t) is not None
+    t = BASE + 500 * MS
+    for wild in (t - 5000 * MS, t + 2680 * MS):      # one pair behind, one pair ahead
+        m.on_platform(wild, "world", (0, 0, 0), (0, 0, 0), t)
+        assert com(m, wild, "world", (0, 0, 1), (0, 0, 0), recv=t) is None
+    for k in range(50, 100):
+        t = BASE + k * 10 * MS
+        m.on_platform(t, "world", (0, 0, 0), (0, 0, 0), t)
+        assert com(m, t, "world", (0, 0, 1), (0, 0, 0), recv=t) is not None
+    assert m.resets == 0
+    assert m.faults["com_stamp_ahead"].count == 1 and m.faults["platform_stamp_ahead"].count == 1
 
 
 def test_isolated_backward_stamps_do_not_reset():
     m = make()
     for k in range(10):
         feed_platform(m, BASE + k * 10 * MS)
-        m.on_com(BASE + k * 10 * MS, "world", (0, 0, 1), (0, 0, 0))
+        com(m, BASE + k * 10 * MS, "world", (0, 0, 1), (0, 0, 0))
     for k in range(5):   # wild past stamps that do not form a time line (decreasing)
-        assert m.on_com(BASE - (10 - k) * 1000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
-        assert m.on_com(BASE - (20 + k) * 1000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+        assert com(m, BASE - (10 - k) * 1000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+        assert com(m, BASE - (20 + k) * 1000 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.resets == 0
     # and small steps back (jitter) never count
     for k in range(5):
-        assert m.on_com(BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+        assert com(m, BASE + 50 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
     assert m.resets == 0
 
 
@@ -403,12 +442,12 @@ def test_step_flag_does_not_carry_over_into_the_next_trial():
     for _ in range(5):                     # beyond the toe: flag raised after 3 samples
         t += 10 * MS
         feed_platform(m, t)
-        s = m.on_com(t, "world", (0.3, 0, 1), (0, 0, 0))
+        s = com(m, t, "world", (0.3, 0, 1), (0, 0, 0))
     assert s.step_predicted
     m.on_trial_start(t + MS, "small_forward")
     t += 10 * MS
     feed_platform(m, t)
-    s = m.on_com(t, "world", (0.0, 0, 1), (0, 0, 0))
+    s = com(m, t, "world", (0.0, 0, 1), (0, 0, 0))
     assert not s.step_predicted and m.trial.first_step_ns is None
 
 
@@ -418,27 +457,40 @@ def test_no_interpolation_across_a_platform_gap_longer_than_twice_the_timeout():
     m2 = make(**{"platform.timeout": 0.05})
     feed_platform(m2, BASE, x=0.0, v=0.5)
     feed_platform(m2, BASE + 1000 * MS, x=3.0, v=0.0)
-    s = m2.on_com(BASE + 40 * MS, "world", (0.1, 0, 1), (0.5, 0, 0))
+    s = com(m2, BASE + 40 * MS, "world", (0.1, 0, 1), (0.5, 0, 0))
     assert s.position[0] == pytest.approx(0.1 - 0.02, abs=1e-12)
     assert s.velocity[0] == pytest.approx(0.0, abs=1e-12)
-    s = m2.on_com(BASE + 970 * MS, "world", (3.0, 0, 1), (0.0, 0, 0))
+    s = com(m2, BASE + 970 * MS, "world", (3.0, 0, 1), (0.0, 0, 0))
     assert s.position[0] == pytest.approx(0.0, abs=1e-12)   # from the newer sample (v = 0)
-    assert m2.on_com(BASE + 500 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
+    assert com(m2, BASE + 500 * MS, "world", (0, 0, 1), (0, 0, 0)) is None
 
 
 def test_a_trigger_on_the_new_time_line_of_a_restarted_source_is_kept():
     m = make()
 
-    def sample(t_ns):
-        m.on_platform(t_ns, "world", (0, 0, 0), (0, 0, 0))
-        return m.on_com(t_ns, "world", (0.01, 0, 1), (0, 0, 0))
+    def sample(t_ns, recv_ns):
+        m.on_platform(t_ns, "world", (0, 0, 0), (0, 0, 0), recv_ns)
+        return com(m, t_ns, "world", (0.01, 0, 1), (0, 0, 0), recv=recv_ns)
 
     for k in range(100):
-        sample(BASE + k * 10 * MS)
-    back = BASE - 5000 * MS
-    sample(back)                                   # first sample of the new pass
-    assert m.on_trial_start(back + 5 * MS, "small_forward")
-    assert m.resets == 1 and m.trial.start_ns == back + 5 * MS
-    s = sample(back + 10 * MS)
-    s = sample(back + 20 * MS)
-    assert s is not None and s.t_trial == pytest.approx(0.015)
+        sample(BASE + k * 10 * MS, BASE + k * 10 * MS)
+    back, recv0 = BASE - 5000 * MS, BASE + 1000 * MS
+    sample(back, recv0)                               # first sample of the new pass
+    assert m.on_trial_start(back + 5 * MS, "small_forward")   # held: on the new time line
+    assert m.trigger_held and m.resets == 0
+    for k in range(1, 30):
+        s = sample(back + k * 10 * MS, recv0 + k * 10 * MS)
+    assert m.resets == 1 and not m.trigger_held and m.trial.start_ns == back + 5 * MS
+    assert s is not None and s.t_trial == pytest.approx(0.285)
+
+
+def test_a_trigger_far_from_the_input_stamps_is_refused():
+    m = make(profile="small_forward")
+    feed_platform(m, BASE)
+    com(m, BASE, "world", (0, 0, 1), (0, 0, 0))
+    for stamp in (0, BASE - 3600 * 1000 * MS, BASE + 11_000 * MS):
+        assert not m.on_trial_start(stamp, "small_forward")
+    assert m.faults["trigger_implausible"].count == 3
+    assert m.trial.start_ns is None
+    assert m.on_trial_start(BASE + 9_000 * MS, "small_forward")    # within trigger.max_offset
+    assert m.trial.start_ns == BASE + 9_000 * MS

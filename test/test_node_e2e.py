@@ -190,6 +190,9 @@ def expected_trial(params: dict, times: np.ndarray) -> dict:
 
 
 def test_trial_margins_match_the_model_core(rig):
+    # the trial's stamps continue the warm-up's (stamps that leap ahead of the receive clock
+    # are rejected as wild)
+    T0 = rig.stamp + int(round(0.11 * S))
     rig.trigger.publish(trigger(T0, "test_pulse"))
     rig.diagnostics(lambda st: st["mos_monitor: trial"].values["trial profile"] == "test_pulse",
                     what="the trigger to be taken")
@@ -270,7 +273,8 @@ def test_parameters_over_the_parameter_services(rig):
 def test_late_subscriber_sees_the_current_step_state(rig):
     (r,) = rig.set_parameters(Parameter("bos.forward", value=0.10))  # toe behind the CoM
     assert r.successful
-    rig.stamp += 5 * S
+    rig.ros.spin_for(0.5)
+    rig.stamp += 50 * DT          # a fresh stretch, no faster than the receive clock
     rig.lockstep(rig.stamp)
     assert rig.out["/mos_monitor/step_predicted"].last.data is True
     assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(0.10 - OFFSET[0],
@@ -299,9 +303,12 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(rig):
         "com_stamp_backwards": lambda: rig.send(last - 3 * DT, com, plat_pos=plat, **at_rest),
         "com_stamp_duplicate": lambda: rig.com.publish(odometry(last, com)),
         "com_frame": lambda: rig.send(last + 2 * DT, com, plat_pos=plat, frame="mocap", **at_rest),
-        "platform_stale": lambda: rig.com.publish(odometry(last + 3 * S, com)),
+        "platform_stale": lambda: rig.com.publish(odometry(last + 10 * DT, com)),
         "platform_nonfinite": lambda: rig.platform.publish(
-            odometry(last + 4 * S, plat, (0.0, math.inf, 0.0))),
+            odometry(last + 11 * DT, plat, (0.0, math.inf, 0.0))),
+        # (a trigger on the time line of a wild CoM stamp would wait for that time line)
+        "trigger_implausible": lambda: rig.trigger.publish(trigger(last + 3600 * S, "test_pulse")),
+        "com_stamp_ahead": lambda: rig.com.publish(odometry(last + 3600 * S, com)),
     }
     for kind, action in bad.items():
         before = rig.counts()
@@ -324,7 +331,7 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(rig):
                             what="suppressed trial")["mos_monitor: trial"]
     assert "no_such_profile" in trial.message
     before = rig.counts()
-    rig.stamp = last + 6 * S
+    rig.stamp = last + 20 * DT
     rig.sample_at_rest(rig.stamp)
     rig.ros.spin_for(0.3)
     assert rig.counts() == before

@@ -62,9 +62,21 @@ class Spy:
         return self.sent[topic][-1]
 
 
+class FakeClock:
+    """A receive clock the test sets (ns): the callbacks run faster than real time."""
+
+    def __init__(self) -> None:
+        self.t = 0
+
+    def __call__(self) -> int:
+        return self.t
+
+
 def make_node(profiles, /, **overrides) -> MonitorNode:
     values = {"profiles_file": str(profiles), **overrides}
-    return MonitorNode(parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+    node = MonitorNode(parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+    node.receive_clock = FakeClock()
+    return node
 
 
 @pytest.fixture
@@ -75,6 +87,8 @@ def node(ros_context, profiles_file):
 
 
 def good(node: MonitorNode, stamp: int, x: float = 0.02, y: float = 0.01) -> None:
+    """Platform, then CoM, of one instant, received at their stamp."""
+    node.receive_clock.t = stamp
     node._on_platform(odometry(stamp, (0.3, -0.1, 0.0), (0.0, 0.0, 0.0)))
     node._on_com_odometry(odometry(stamp, (0.3 + x, -0.1 + y, 0.9), (0.0, 0.0, 0.0)))
 
@@ -242,12 +256,14 @@ def test_raw_odometry_nan_and_other_encodings():
 def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, profiles_file):
     spy = Spy(node)
     node._on_trial_start(trigger(T0, "large_left"))
+    out: list = []
     twin = Monitor(build_settings({"profiles_file": str(profiles_file),
-                                   "axes.enabled": ["sagittal", "frontal"]}))
+                                   "axes.enabled": ["sagittal", "frontal"]}), out.append)
     twin.on_trial_start(T0, "large_left")
     stamp = T0 + 2_100_000_000
     twin.on_platform(stamp, "world", (0.3, -0.1, 0.0), (0.0, 0.0, 0.0))
-    expected = twin.on_com(stamp, "world", (0.3 + 0.02, -0.1 + 0.01, 0.9), (0.0, 0.0, 0.0))
+    twin.on_com(stamp, "world", (0.3 + 0.02, -0.1 + 0.01, 0.9), (0.0, 0.0, 0.0))
+    (expected,) = out
     good(node, stamp)
     topics = [t for t in spy.sent if t != "/diagnostics"]
     assert len(topics) == 4 * 6 + 2  # 5 margins + step for ~/ and each model; xcom, bos
@@ -281,7 +297,12 @@ BAD_INPUTS = {
     "com_stamp_duplicate": lambda n, t: n._on_com_odometry(odometry(t, (0.3, 0, 0.9))),
     "com_frame": lambda n, t: n._on_com_odometry(odometry(t + DT, (0.3, 0, 0.9),
                                                           frame_id="mocap")),
-    "platform_stale": lambda n, t: n._on_com_odometry(odometry(t + S, (0.3, 0, 0.9))),
+    "platform_stale": lambda n, t: (n._on_com_odometry(odometry(t + 10 * DT, (0.3, 0, 0.9))),
+                                    setattr(n.receive_clock, "t", t + S), n._on_pairing_timer()),
+    "platform_extrapolated": lambda n, t: (n._on_com_odometry(odometry(t + DT, (0.3, 0, 0.9))),
+                                           n.flush()),
+    "com_stamp_ahead": lambda n, t: n._on_com_odometry(odometry(t + 10 * S, (0.3, 0, 0.9))),
+    "trigger_implausible": lambda n, t: n._on_trial_start(trigger(t + 3600 * S, "sim_i")),
     "platform_nonfinite": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0),
                                                                (math.inf, 0, 0))),
     "platform_frame": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0), frame_id="odom")),
@@ -301,6 +322,9 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(node, kind):
     if kind == "trigger_unknown_profile":  # the next samples are suppressed too
         good(node, last + DT)
         assert node.monitor.faults["trial_suppressed"].count == 1
+    if kind == "platform_extrapolated":     # a warning: the sample is computed
+        assert len(spy.sent["/mos_monitor/margin/min"]) == 1
+        spy.clear()
     assert spy.total() == 0
     assert node.monitor.faults[kind].count == 1
     records = {r.name: r for r in node.diagnostics_records(1.0)}
@@ -315,6 +339,9 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(node, kind):
 def test_missing_platform(node):
     spy = Spy(node)
     node._on_com_odometry(odometry(T0, (0.3, 0, 0.9)))
+    assert node.monitor.waiting == 1 and node.monitor.faults["platform_missing"].count == 0
+    node.receive_clock.t += 31 * 1_000_000      # past platform.max_wait
+    node._on_pairing_timer()
     assert spy.total() == 0 and node.monitor.faults["platform_missing"].count == 1
     (inputs, _trial) = node.diagnostics_records(1.0)
     assert inputs.level == diag.ERROR and FAULTS["platform_missing"] in inputs.message

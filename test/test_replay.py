@@ -50,13 +50,14 @@ def reference_samples(bag: Path, overrides: dict | None = None, com="/com", plat
     """Monitor fed from rosbags' own reader and deserializer (independent of bagread/cdr)."""
     values = load_params_file(CONFIG)
     values.update(overrides or {})
-    monitor = Monitor(build_settings(values))
-    out = []
+    out: list = []
+    monitor = Monitor(build_settings(values), out.append)
     with AnyReader([bag], default_typestore=TS) as reader:
-        for conn, _, raw in reader.messages():
+        for conn, log_time, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == trigger:
-                monitor.on_trial_start(msg.stamp.sec * 10**9 + msg.stamp.nanosec, msg.frame_id)
+                monitor.on_trial_start(msg.stamp.sec * 10**9 + msg.stamp.nanosec, msg.frame_id,
+                                       log_time)
                 continue
             if conn.topic not in (com, platform):
                 continue
@@ -64,11 +65,10 @@ def reference_samples(bag: Path, overrides: dict | None = None, com="/com", plat
             stamp = h.stamp.sec * 10**9 + h.stamp.nanosec
             p, v = msg.pose.pose.position, msg.twist.twist.linear
             if conn.topic == platform:
-                monitor.on_platform(stamp, h.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z))
+                monitor.on_platform(stamp, h.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z), log_time)
             else:
-                s = monitor.on_com(stamp, h.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z))
-                if s is not None:
-                    out.append(s)
+                monitor.on_com(stamp, h.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z), log_time)
+    monitor.flush()
     return out
 
 

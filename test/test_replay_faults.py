@@ -49,17 +49,17 @@ def salvaged_reference(path: Path) -> list[tuple[int, str]]:
         except Exception:
             pass
     msgs.sort(key=lambda x: x[0])
-    monitor = Monitor(build_settings(load_params_file(REPO / "config" / "mos_monitor.yaml")))
     out = []
-    for _, topic, raw in msgs:
+    monitor = Monitor(build_settings(load_params_file(REPO / "config" / "mos_monitor.yaml")),
+                      lambda s: out.append((s.stamp_ns, repr(s.margins[1].min))))
+    for log_time, topic, raw in msgs:
         if topic == "/trial_start":
-            monitor.on_trial_start(*cdr.decode_header(raw))
+            monitor.on_trial_start(*cdr.decode_header(raw), log_time)
         elif topic == "/platform":
-            monitor.on_platform(*cdr.decode_odometry(raw))
+            monitor.on_platform(*cdr.decode_odometry(raw), log_time)
         elif topic == "/com":
-            s = monitor.on_com(*cdr.decode_odometry(raw))
-            if s is not None:
-                out.append((s.stamp_ns, repr(s.margins[1].min)))
+            monitor.on_com(*cdr.decode_odometry(raw), log_time)
+    monitor.flush()
     return out
 
 

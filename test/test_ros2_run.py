@@ -85,7 +85,8 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
         ros.wait_matched([com, platform, start], [margin])
 
         # the same computation here, configured from the installed params file
-        twin = Monitor(build_settings(load_params_file(params)))
+        computed: list = []
+        twin = Monitor(build_settings(load_params_file(params)), computed.append)
         t0 = 200 * S
 
         def sample(stamp: int) -> float:
@@ -96,7 +97,8 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
             ros.spin_for(0.008)
             com.publish(odometry(stamp, com_pos))
             twin.on_platform(stamp, "world", pos, (0.0, 0.0, 0.0))
-            expected = twin.on_com(stamp, "world", com_pos, (0.0, 0.0, 0.0))
+            twin.on_com(stamp, "world", com_pos, (0.0, 0.0, 0.0))
+            expected = computed[-1]
             ros.spin_until(lambda: len(margin) > n, 15.0, "a margin from the installed node")
             return margin.last.data, expected.primary_margins.min
 
@@ -112,6 +114,9 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
         assert len(margin), proc.output()
         twin.on_platform(stamp, "world", (1.0, 2.0, 0.0), (0.0, 0.0, 0.0))
         twin.on_com(stamp, "world", (1.05, 2.0, 0.9), (0.0, 0.0, 0.0))
+        # the trial continues the warm-up's stamps (a leap ahead of the receive clock would be
+        # rejected as a wild stamp)
+        t0 = stamp + DT
 
         start.publish(trigger(t0, "sim_i"))
         ros.spin_for(0.5)
