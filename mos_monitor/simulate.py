@@ -66,12 +66,16 @@ z = up; the platform frame is parallel to the lab frame with its origin under th
 * ``/platform`` (nav_msgs/msg/Odometry, child ``platform``): the exact integrated platform
   position and velocity plus small noise (0.1 mm, 1 mm/s).
 * ``/trial_start`` (std_msgs/msg/Header): once, at trial time 0, stamp = trigger, frame_id =
-  the profile name.
+  the profile name; logged 2 ms after its stamp.
 * ``/sim/step`` (std_msgs/msg/Header): once if the person steps, stamp = step onset (foot-off),
   frame_id ``"step"``. This is the simulated truth the step prediction is checked against.
 
-All stamps are epoch nanoseconds (trigger of the first trial at :data:`TRIGGER_STAMP_NS`), log
-time = header stamp. The recording starts ``lead`` s (1 s) before the trigger and ends ``tail``
+All stamps are epoch nanoseconds (trigger of the first trial at :data:`TRIGGER_STAMP_NS`). The
+log time is when a lab's recorder would have received the message: each CoM and platform
+message up to 0.5 ms after its stamp, independently (``arrival_jitter``), so the order of an
+instant's two messages varies as with two independent drivers. ``--platform-rate`` and
+``--platform-phase`` give the platform stream its own rate and ticks (exact kinematics at every
+platform stamp). The recording starts ``lead`` s (1 s) before the trigger and ends ``tail``
 s (5 s) after the profile's last acceleration. ``repeat`` trials are recorded back to back, each
 with its own trigger; the platform continues from where the previous trial left it.
 
@@ -138,6 +142,12 @@ PLATFORM_POS_NOISE_M = 0.0001
 PLATFORM_VEL_NOISE_MPS = 0.001
 #: Low-pass cut-off of the CoM velocity, Hz (the paper's 6 Hz).
 VELOCITY_CUTOFF_HZ = 6.0
+#: Each CoM and platform message is logged (received) up to this long after its stamp,
+#: uniformly at random and independently, so that which of an instant's two messages comes
+#: first varies, as with two independent drivers, s.
+ARRIVAL_JITTER_S = 0.0005
+#: The trigger (and the simulated step) are logged this long after their stamps, s.
+EVENT_LOG_DELAY_S = 0.002
 
 #: Integration step of the dynamics, s.
 SIM_DT = 0.001
@@ -272,6 +282,14 @@ class SimulatedTrial:
             start and velocity, (n, 2).
         platform_accel: the platform acceleration actually applied, (n, 2).
         cop: true centre of pressure in the platform frame, (n, 2).
+        platform_stamps_ns: stamps of the ``/platform`` stream, ns (int64, m): the mocap's
+            ``stamps_ns`` unless the platform has its own rate or phase.
+        platform_stream_position, platform_stream_velocity: what ``/platform`` carries (lab
+            frame, noisy), (m, 3); equal to ``platform_position``/``platform_velocity`` when
+            the platform stream is on the mocap's ticks.
+        com_log_ns, platform_log_ns: when each message was logged (received), ns; after its
+            stamp by up to ``arrival_jitter``.
+        trigger_log_ns: when the trigger was logged, ns.
         step_onset_s, step_onset_ns: foot-off of the step (trial time, epoch ns), or None.
         step_axis, step_direction: the axis and sign (+1 forward/left) of the step, or None.
         step_decision_s: when the state became unrecoverable, s, or None.
@@ -302,6 +320,12 @@ class SimulatedTrial:
     true_platform_velocity: np.ndarray
     platform_accel: np.ndarray
     cop: np.ndarray
+    platform_stamps_ns: np.ndarray
+    platform_stream_position: np.ndarray
+    platform_stream_velocity: np.ndarray
+    com_log_ns: np.ndarray
+    platform_log_ns: np.ndarray
+    trigger_log_ns: int
     step_onset_s: Optional[float] = None
     step_onset_ns: Optional[int] = None
     step_axis: Optional[str] = None
@@ -699,6 +723,9 @@ def simulate_trial(
     platform_noise: tuple[float, float] = (PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS),
     trigger_ns: int = TRIGGER_STAMP_NS,
     lab_origin: Sequence[float] = LAB_PLATFORM_ORIGIN,
+    platform_rate_hz: Optional[float] = None,
+    platform_phase: float = 0.0,
+    arrival_jitter: float = ARRIVAL_JITTER_S,
 ) -> SimulatedTrial:
     """Simulate one perturbation trial (pure function of its arguments).
 
@@ -723,6 +750,12 @@ def simulate_trial(
         com_noise: CoM position noise, m; platform_noise: (position m, velocity m/s).
         trigger_ns: epoch stamp of the trigger, ns.
         lab_origin: lab position of the platform origin at the start, m.
+        platform_rate_hz: rate of the ``/platform`` stream, Hz (default: the mocap's, on the
+            same ticks). Any rate: the platform kinematics are exact at any instant.
+        platform_phase: offset of the platform's ticks from the mocap's, s (e.g. 0.00037:
+            the two drivers' stamps never coincide).
+        arrival_jitter: each CoM and platform message is logged up to this long after its
+            stamp, s (0: every message at its stamp, platform before CoM).
 
     Raises:
         ConfigurationError: an unknown profile, axis, model or filter, or a bad number.
@@ -735,7 +768,8 @@ def simulate_trial(
     if velocity_filter not in VELOCITY_FILTERS:
         raise ConfigurationError(
             "velocity_filter", f"unknown {velocity_filter!r}; expected one of {VELOCITY_FILTERS}")
-    for name, value in (("lead", lead), ("tail", tail)):
+    for name, value in (("lead", lead), ("tail", tail), ("arrival_jitter", arrival_jitter),
+                        ("platform_phase", abs(platform_phase))):
         if not (value >= 0 and math.isfinite(value)):
             raise ConfigurationError(name, f"must be a finite number >= 0, got {value!r}")
     named = _resolve_profile(profile, profiles)
@@ -814,6 +848,35 @@ def simulate_trial(
     t = ks * (period_ns * 1e-9)
     stamps = int(trigger_ns) + ks * period_ns
 
+    # The /platform stream: the mocap's samples, or its own rate and phase (exact kinematics).
+    phase_ns = int(round(platform_phase * 1e9))
+    if platform_rate_hz is None and phase_ns == 0:
+        p_stamps, p_pos, p_vel = stamps, plat_meas[rec], plat_vel_meas[rec]
+    else:
+        p_rate = rate_hz if platform_rate_hz is None else platform_rate_hz
+        if not (p_rate > 0 and math.isfinite(p_rate)):
+            raise ConfigurationError("platform_rate_hz",
+                                     f"must be a positive number, got {platform_rate_hz!r}")
+        p_period = 1e9 / p_rate
+        # one tick before the first CoM stamp and one after the last, so that both are
+        # bracketed
+        j = np.arange(-1, int(math.ceil((stamps[-1] - stamps[0]) / p_period)) + 2)
+        p_stamps = stamps[0] + phase_ns + np.round(j * p_period).astype(np.int64)
+        offset = p_stamps - int(trigger_ns) - t_start_ns       # ns since the first sim step
+        p_lab = np.zeros((len(p_stamps), 3))
+        p_vlab = np.zeros((len(p_stamps), 3))
+        for a_i, a in enumerate(AXES):
+            p_lab[:, a_i], p_vlab[:, a_i] = _platform_at(accels[a], offset)
+        p_lab += origin
+        rng_plat = np.random.default_rng(np.random.SeedSequence([int(seed), int(trial_index), 3]))
+        p_pos = p_lab + rng_plat.standard_normal(p_lab.shape) * platform_noise[0]
+        p_vel = p_vlab + rng_plat.standard_normal(p_vlab.shape) * platform_noise[1]
+    rng_arrival = np.random.default_rng(np.random.SeedSequence([int(seed), int(trial_index), 2]))
+    jitter_ns = int(round(arrival_jitter * 1e9))
+    com_log = stamps + rng_arrival.integers(0, jitter_ns + 1, len(stamps))
+    platform_log = p_stamps + rng_arrival.integers(0, jitter_ns + 1, len(p_stamps))
+    event_delay_ns = int(round(EVENT_LOG_DELAY_S * 1e9))
+
     trial = SimulatedTrial(
         profile=sim_profile, profile_name=named.name,
         trigger_frame_id=named.name if same else "", seed=int(seed),
@@ -825,6 +888,9 @@ def simulate_trial(
         true_com_position=rel_x[rec], true_com_velocity=rel_v[rec],
         true_platform_position=plat_x[rec], true_platform_velocity=plat_v[rec],
         platform_accel=plat_a[rec], cop=cop[rec],
+        platform_stamps_ns=p_stamps, platform_stream_position=p_pos,
+        platform_stream_velocity=p_vel, com_log_ns=com_log, platform_log_ns=platform_log,
+        trigger_log_ns=int(trigger_ns) + event_delay_ns,
         fell=any(r.fell for r in results.values()),
     )
     stepped = [(r.onset_k, a, r) for a, r in results.items() if r.onset_k is not None]
@@ -838,6 +904,19 @@ def simulate_trial(
         trial.step_decision_s = (t_start_ns + r.decision_k * 1_000_000) * 1e-9
         trial.foot_contact_s = (t_start_ns + r.contact_k * 1_000_000) * 1e-9
     return trial
+
+
+def _platform_at(accel: np.ndarray, offset_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact platform displacement and velocity on one axis at ``offset_ns`` after the first
+    simulation step, for the per-step constant accelerations ``accel`` (m/s², one per step)."""
+    dt = SIM_DT
+    v_steps = np.concatenate(([0.0], np.cumsum(accel) * dt))
+    x_steps = np.concatenate(([0.0], np.cumsum(v_steps[:-1] * dt + 0.5 * accel * dt * dt)))
+    step_ns = int(round(dt * 1e9))
+    k = np.clip(offset_ns // step_ns, 0, len(accel) - 1)
+    tau = (offset_ns - k * step_ns) * 1e-9
+    a = accel[k]
+    return x_steps[k] + v_steps[k] * tau + 0.5 * a * tau * tau, v_steps[k] + a * tau
 
 
 def simulate_session(
@@ -918,8 +997,10 @@ def write_trial_bag(
     """Write one trial (or several, back to back) as a rosbag2 MCAP bag directory.
 
     Topics: ``/com``, ``/platform`` (nav_msgs/msg/Odometry), ``/trial_start``,
-    ``/sim/step`` (std_msgs/msg/Header); log time = header stamp. Messages at one stamp are
-    written trial_start, platform, com; the step message after the samples at its stamp.
+    ``/sim/step`` (std_msgs/msg/Header). Written as a lab records them: every message at its
+    log (receive) time, in log-time order — each instant's CoM and platform messages in a
+    varying order (``arrival_jitter`` of :func:`simulate_trial`), the trigger and the step a
+    little after their stamps (:data:`EVENT_LOG_DELAY_S`).
 
     Raises:
         mos_monitor.bagwrite.OutputExistsError: ``path`` exists and ``force`` is false.
@@ -946,27 +1027,28 @@ def write_trial_bag(
         plat_twist_cov = _diag_cov([PLATFORM_VEL_NOISE_MPS ** 2] * 3)
         zero_cov = np.zeros(36)
         for trial in trials:
-            events = [(trial.trigger_ns, 0, "/trial_start",
-                       header(trial.trigger_ns, trial.trigger_frame_id))]
+            # (log time, tie-break, kind, index): written in log-time order
+            events = [(int(t), 1, "/com", k) for k, t in enumerate(trial.com_log_ns)]
+            events += [(int(t), 0, "/platform", k) for k, t in enumerate(trial.platform_log_ns)]
+            events.append((trial.trigger_log_ns, 2, "/trial_start", 0))
             if trial.step_onset_ns is not None:
-                events.append((trial.step_onset_ns, 3, "/sim/step",
-                               header(trial.step_onset_ns, "step")))
+                delay = trial.trigger_log_ns - trial.trigger_ns
+                events.append((trial.step_onset_ns + delay, 3, "/sim/step", 0))
             events.sort()
-            ev = 0
-            for k in range(trial.n):
-                stamp = int(trial.stamps_ns[k])
-                while ev < len(events) and (events[ev][0] < stamp or (
-                        events[ev][0] == stamp and events[ev][1] == 0)):
-                    bag.write(events[ev][2], events[ev][0], events[ev][3])
-                    ev += 1
-                bag.write("/platform", stamp, _odometry(
-                    types, stamp, "platform", trial.platform_position[k],
-                    trial.platform_velocity[k], plat_cov, plat_twist_cov))
-                bag.write("/com", stamp, _odometry(
-                    types, stamp, "com", trial.com_position[k], trial.com_velocity[k],
-                    com_cov, zero_cov))
-            for stamp, _, topic, msg in events[ev:]:
-                bag.write(topic, stamp, msg)
+            for log_ns, _, topic, k in events:
+                if topic == "/com":
+                    stamp = int(trial.stamps_ns[k])
+                    msg = _odometry(types, stamp, "com", trial.com_position[k],
+                                    trial.com_velocity[k], com_cov, zero_cov)
+                elif topic == "/platform":
+                    stamp = int(trial.platform_stamps_ns[k])
+                    msg = _odometry(types, stamp, "platform", trial.platform_stream_position[k],
+                                    trial.platform_stream_velocity[k], plat_cov, plat_twist_cov)
+                elif topic == "/trial_start":
+                    msg = header(trial.trigger_ns, trial.trigger_frame_id)
+                else:
+                    msg = header(trial.step_onset_ns, "step")
+                bag.write(topic, log_ns, msg)
     return Path(path)
 
 
@@ -1164,6 +1246,16 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="CoP-torque relation of the simulated body (default shear)")
     p.add_argument("--velocity-filter", choices=VELOCITY_FILTERS, default="causal",
                    help="CoM velocity filter of the simulated mocap pipeline (default causal)")
+    p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, metavar="HZ",
+                   help=f"motion-capture rate, a divisor of 1000 (default {DEFAULT_RATE_HZ:g})")
+    p.add_argument("--platform-rate", type=float, metavar="HZ",
+                   help="rate of the /platform stream (default: the mocap's, same ticks)")
+    p.add_argument("--platform-phase", type=float, default=0.0, metavar="MS",
+                   help="offset of the platform's ticks from the mocap's, ms (default 0)")
+    p.add_argument("--arrival-jitter", type=float, default=ARRIVAL_JITTER_S * 1e3, metavar="MS",
+                   help="each CoM and platform message is logged up to this long after its "
+                        f"stamp, ms (default {ARRIVAL_JITTER_S * 1e3:g}: the order of an "
+                        "instant's two messages varies)")
     p.add_argument("--no-compression", action="store_true",
                    help="write uncompressed MCAP chunks (default: zstd)")
     p.add_argument("--sample-bags", metavar="DIR",
@@ -1214,8 +1306,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise _UsageError("give exactly one of PROFILE, --sample-bags DIR or --list")
         if args.profile is not None and not args.output:
             raise _UsageError("PROFILE needs an output bag directory: -o OUTDIR")
-        if args.sample_bags is not None and (args.output or args.repeat != 1 or args.axis
-                                             or args.duration is not None):
+        if args.sample_bags is not None and (
+                args.output or args.repeat != 1 or args.axis or args.duration is not None
+                or args.platform_rate is not None or args.platform_phase
+                or args.rate != DEFAULT_RATE_HZ):
             raise _UsageError("--sample-bags takes only a directory (and --force, --profiles); "
                               "the sample bags have fixed settings")
         if args.seed < 0:
@@ -1249,7 +1343,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         trials = simulate_session(
             args.profile, repeat=args.repeat, seed=args.seed, profiles=profiles,
             subject=subject, axis=args.axis, duration=args.duration,
-            torque_model=args.torque_model, velocity_filter=args.velocity_filter)
+            torque_model=args.torque_model, velocity_filter=args.velocity_filter,
+            rate_hz=args.rate, platform_rate_hz=args.platform_rate,
+            platform_phase=args.platform_phase * 1e-3, arrival_jitter=args.arrival_jitter * 1e-3)
         if trials[0].trigger_frame_id == "" and not args.quiet:
             print(f"note: profile {args.profile} was moved to the {args.axis} axis; "
                   "/trial_start carries an empty frame_id (arm the profile yourself)",

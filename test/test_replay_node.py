@@ -67,12 +67,16 @@ def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
                 sent[topic] = []
                 pub.publish = (lambda store: lambda msg: store.append(snapshot(msg)))(sent[topic])
         subs = {s.topic_name: s for s in node.subscriptions}
+        clock = [0]
+        node.receive_clock = lambda: clock[0]       # receive time = log time, as in replay
         with open_bag(bag) as b:
-            for topic, msgtype, _, raw in b.messages():
+            for topic, msgtype, log_time, raw in b.messages():
                 sub = subs.get(topic)
                 if sub is None:
                     continue
+                clock[0] = log_time
                 sub.callback(raw if sub.raw else deserialize_message(raw, sub.msg_type))
+        node.flush()                                  # the node stops: nothing waiting is lost
         assert node.internal_errors == 0, node.last_internal_error
         return sent
     finally:
@@ -112,6 +116,17 @@ def same(a, b) -> bool:
 ])
 def test_node_callbacks_equal_replay(tmp_path, profile, extra):
     bag = write_trial_bag(tmp_path / profile, profile, trials=2, trial_s=5.0, step_at=2.4)
+    check_node_equals_replay(tmp_path, bag, profile, extra)
+
+
+@pytest.mark.parametrize("name", ["large_backward", "large_left"])
+def test_node_callbacks_equal_replay_on_the_sample_bags(tmp_path, name):
+    """The shipped bags: each instant's CoM and platform in varying order."""
+    extra = {"axes.enabled": ["sagittal", "frontal"]}
+    check_node_equals_replay(tmp_path, REPO / "bags" / name, name, extra)
+
+
+def check_node_equals_replay(tmp_path, bag, profile, extra):
     overrides = load_params_file(REPO / "config" / "mos_monitor.yaml")
     overrides.update(extra)
     overrides["profiles_file"] = str(REPO / "config" / "perturbations.yaml")

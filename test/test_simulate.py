@@ -254,9 +254,14 @@ def test_shipped_bag_topics_types_counts(name, trials):
     assert bag.trial_starts == [(sim.TRIGGER_STAMP_NS, name)]
     if trial.stepped:
         assert bag.steps == [(trial.step_onset_ns, "step")]
-    # log time = header stamp, 100 Hz, 1 s before the trigger to 5 s after the profile end.
-    assert bag.log_times["/com"] == bag.com_stamps.tolist()
-    assert bag.log_times["/trial_start"] == [sim.TRIGGER_STAMP_NS]
+    # logged as received: up to 0.5 ms after the stamp (the trigger 2 ms after), so that the
+    # order of an instant's CoM and platform messages varies; 100 Hz, 1 s before the trigger
+    # to 5 s after the profile end
+    delay = np.array(bag.log_times["/com"]) - bag.com_stamps
+    assert delay.min() >= 0 and delay.max() <= 500_000
+    assert np.array_equal(bag.log_times["/com"], trial.com_log_ns)
+    assert np.array_equal(bag.log_times["/platform"], trial.platform_log_ns)
+    assert bag.log_times["/trial_start"] == [sim.TRIGGER_STAMP_NS + 2_000_000]
     assert np.all(np.diff(bag.com_stamps) == 10_000_000)
     assert bag.com_stamps[0] == sim.TRIGGER_STAMP_NS - 1_000_000_000
     assert bag.com_stamps[-1] == sim.TRIGGER_STAMP_NS + 7_600_000_000
@@ -379,3 +384,26 @@ def test_shipped_bags_equal_regenerated(tmp_path, capsys):
             assert np.array_equal(getattr(shipped, field), getattr(fresh, field)), (name, field)
         for field in ("trial_starts", "steps", "msgtypes", "counts", "log_times", "frames"):
             assert getattr(shipped, field) == getattr(fresh, field), (name, field)
+
+
+def test_cli_fast_platform_stream_and_arrival_jitter(tmp_path):
+    path = tmp_path / "fast"
+    assert sim.main(["large_backward", "-o", str(path), "--duration", "1", "--platform-rate",
+                     "1000", "--platform-phase", "0.37", "--arrival-jitter", "0.2", "-q"]) == 0
+    bag = sim.read_trial_bag(path)
+    # 1 kHz over the CoM samples, and one tick beyond either end (both ends are bracketed)
+    assert len(bag.platform_stamps) == 10 * (len(bag.com_stamps) - 1) + 3
+    assert np.all(np.diff(bag.platform_stamps) == 1_000_000)
+    assert (bag.platform_stamps[1] - bag.com_stamps[0]) == 370_000    # off the mocap's ticks
+    delay = np.array(bag.log_times["/platform"]) - bag.platform_stamps
+    assert delay.min() >= 0 and delay.max() <= 200_000
+    # log times are in order, as a recorder writes them
+    with_logs = sorted(bag.log_times["/com"] + bag.log_times["/platform"])
+    assert with_logs == sorted(with_logs)
+
+
+def test_zero_arrival_jitter_logs_every_message_at_its_stamp():
+    trial = sim.simulate_trial("small_forward", duration=0.5, arrival_jitter=0.0)
+    assert np.array_equal(trial.com_log_ns, trial.stamps_ns)
+    assert np.array_equal(trial.platform_log_ns, trial.platform_stamps_ns)
+    assert np.array_equal(trial.platform_stream_position, trial.platform_position)

@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     mos_monitor.simulate: profile=large_forward, seed=13, trials=1, 
       torque_model=shear, velocity_filter=causal, height=1.75, mass=70
   duration:
-    nanoseconds: 8600000000
+    nanoseconds: 8600331432
   files:
   - duration:
-      nanoseconds: 8600000000
+      nanoseconds: 8600331432
     message_count: 1724
     path: large_forward.mcap
     starting_time:
-      nanoseconds_since_epoch: 1717999999000000000
+      nanoseconds_since_epoch: 1717999999000097102
   message_count: 1724
   relative_file_paths:
   - large_forward.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1717999999000000000
+    nanoseconds_since_epoch: 1717999999000097102
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 861

@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     mos_monitor.simulate: profile=small_backward, seed=12, trials=1, 
       torque_model=shear, velocity_filter=causal, height=1.75, mass=70
   duration:
-    nanoseconds: 8600000000
+    nanoseconds: 8600205144
   files:
   - duration:
-      nanoseconds: 8600000000
+      nanoseconds: 8600205144
     message_count: 1723
     path: small_backward.mcap
     starting_time:
-      nanoseconds_since_epoch: 1717999999000000000
+      nanoseconds_since_epoch: 1717999999000011076
   message_count: 1723
   relative_file_paths:
   - small_backward.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1717999999000000000
+    nanoseconds_since_epoch: 1717999999000011076
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 861

@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     mos_monitor.simulate: profile=small_forward, seed=11, trials=1, 
       torque_model=shear, velocity_filter=causal, height=1.75, mass=70
   duration:
-    nanoseconds: 8600000000
+    nanoseconds: 8600210892
   files:
   - duration:
-      nanoseconds: 8600000000
+      nanoseconds: 8600210892
     message_count: 1723
     path: small_forward.mcap
     starting_time:
-      nanoseconds_since_epoch: 1717999999000000000
+      nanoseconds_since_epoch: 1717999999000121035
   message_count: 1723
   relative_file_paths:
   - small_forward.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1717999999000000000
+    nanoseconds_since_epoch: 1717999999000121035
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 861
