@@ -1,12 +1,12 @@
-"""``play``: a sample bag played in real time into the live node gives replay's numbers.
+"""``play``: a bag played in real time into the live node gives replay's numbers, bit for bit.
 
 The node runs in its own process (as users run it), ``play`` in another, and this test process
 listens to the node's outputs over DDS. Every CoM sample of the bag must come out of the node,
-with the stamp of the bag's sample, and its margins must be replay's. They are bit-identical
-when the node handles each platform sample before the CoM sample of the same instant (as the
-replay does, in log-time order); DDS does not order messages across topics, so the comparison
-allows a few samples where the platform sample arrived after the CoM sample and the node
-extrapolated the platform state instead (and checks those stay within a few mm).
+with the stamp of the bag's sample, and its margins must be replay's exactly: DDS does not
+order messages across topics, but the node computes each CoM sample with the platform state
+at the CoM's own stamp, waiting for its platform partner when the CoM arrives first, so the
+arrival order changes nothing. The bags record each instant's CoM and platform messages in
+varying order; one has a 1 kHz platform stream off the mocap's ticks.
 """
 
 from __future__ import annotations
@@ -36,9 +36,19 @@ def run_replay(bag, out) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def test_play_into_the_live_node_matches_replay(ros_context, tmp_path):
-    rows = run_replay(BAG, tmp_path / "replay")
-    assert len(rows) > 800
+@pytest.fixture(scope="module")
+def fast_platform_bag(tmp_path_factory):
+    from mos_monitor import simulate as sim
+    trial = sim.simulate_trial("large_backward", seed=3, duration=3.5, platform_rate_hz=1000.0,
+                               platform_phase=0.00037)
+    return sim.write_trial_bag(trial, tmp_path_factory.mktemp("fast") / "fast_platform")
+
+
+@pytest.mark.parametrize("which", ["sample bag", "1 kHz platform"])
+def test_play_into_the_live_node_matches_replay(ros_context, tmp_path, which, request):
+    bag = BAG if which == "sample bag" else request.getfixturevalue("fast_platform_bag")
+    rows = run_replay(bag, tmp_path / "replay")
+    assert len(rows) > 400
     from geometry_msgs.msg import PointStamped
     from std_msgs.msg import Float64
 
@@ -49,10 +59,10 @@ def test_play_into_the_live_node_matches_replay(ros_context, tmp_path):
         qos = reliable_qos(depth=2000)
         xcom = ros.collect(PointStamped, "/mos_monitor/xcom", qos)
         margins = {(model, name): ros.collect(Float64, f"/mos_monitor/{model}/margin/{name}", qos)
-                   for model in ("nsh", "hof") for name in ("forward", "backward", "min")}
+                   for model in ("nsh", "hof", "sh") for name in ("forward", "backward", "min")}
         ros.wait_matched(collectors=[xcom, *margins.values()])
         play = subprocess.Popen(
-            [str(VENV_PYTHON), "-m", "mos_monitor.play", str(BAG), "--rate", "2.0",
+            [str(VENV_PYTHON), "-m", "mos_monitor.play", str(bag), "--rate", "2.0",
              "--wait-for-subscribers", "20", "--topics", "/com", "/platform", "/trial_start"],
             env=node_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 60
@@ -74,10 +84,9 @@ def test_play_into_the_live_node_matches_replay(ros_context, tmp_path):
     for (model, name), collector in margins.items():
         got = np.array([m.data for m in collector.messages])
         want = np.array([float(r[f"{model}_margin_{name}"]) for r in rows])
-        diff = np.abs(got - want)
-        exact = np.mean(diff <= 1e-9)
-        assert exact >= 0.95, f"{collector.topic}: only {exact:.1%} of samples equal replay's"
-        assert diff.max() < 0.01, f"{collector.topic}: a sample differs by {diff.max()} m"
+        differ = np.flatnonzero(got != want)
+        assert differ.size == 0, (f"{collector.topic}: {differ.size} samples differ from "
+                                  f"replay's, the first at {differ[:1]}")
 
 
 def run_play(*args, timeout=60) -> subprocess.CompletedProcess:
@@ -90,13 +99,16 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Header
 
+    from mos_monitor import cdr
     from mos_monitor.bagread import open_bag
     with open_bag(BAG) as bag:
-        log = [(topic, ns) for topic, _, ns, _ in bag.messages()]
+        log = [(topic, ns, raw) for topic, _, ns, raw in bag.messages()]
     start = log[0][1]
-    trigger_ns = next(ns for topic, ns in log if topic == "/trial_start")
+    trigger_ns = next(ns for topic, ns, _ in log if topic == "/trial_start")
     offset = (trigger_ns - start) * 1e-9 + 0.5          # start half a second after the trigger
-    expected = [ns for topic, ns in log if topic == "/com" and ns >= start + offset * 1e9]
+    played = [(ns, raw) for topic, ns, raw in log if topic == "/com" and ns >= start + offset * 1e9]
+    expected = [cdr.decode_odometry(raw)[0] for _, raw in played]      # the header stamps
+    log_times = [ns for ns, _ in played]
     ros = TestRos("play_clock_test")
     try:
         clock = ros.collect(Clock, "/clock", reliable_qos(depth=5000))
@@ -119,7 +131,7 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
     stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in com.messages]
     assert stamps == expected
     ticks = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clock.messages]
-    assert ticks == expected            # one /clock per played message, at its log time
+    assert ticks == log_times           # one /clock per played message, at its log time
 
 
 def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
