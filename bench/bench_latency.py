@@ -1,29 +1,34 @@
 """End-to-end latency of the live node, against a trivial echo node as the baseline.
 
-Run:  /work/.venv/bin/python bench/bench_latency.py [--duration 60] [--rates 100 1000]
-                                                    [--executor events|single] [--slice 5] [--json out.json]
+Run:  ./mos python bench/bench_latency.py [--duration 60] [--rates 100 250 1000] [--repeat 3]
+                                           [--executor events|single] [--slice 5] [--json out.json]
 
-What is measured: the time from publishing a CoM sample (nav_msgs/Odometry on ``/com``) to
-receiving the ``/mos_monitor/margin/min`` it produces, both in this process (publisher in the
-main thread, receiver spun by a SingleThreadedExecutor in a second thread, times from
-``time.perf_counter_ns``). The node runs in its own process, started as a user starts it
-(``python -m mos_monitor.node --ros-args --params-file config/mos_monitor.yaml``: primary nsh,
-compare_models true, sagittal axis, 18 topics published per sample). Every CoM sample is preceded
-by a platform sample of the same stamp, as from a real mocap pipeline, so the node does all its
-per-sample work (platform interpolation, three models, debounce, trial bookkeeping).
+What is measured: the time from publishing an instant's second message to receiving the
+``/mos_monitor/margin/min`` it produces, both in this process (publishers in the main thread,
+receiver spun by a SingleThreadedExecutor in a second thread, times from
+``time.perf_counter_ns``). Each instant is published in the order two independent drivers
+usually deliver it: the CoM sample (nav_msgs/Odometry on ``/com``) first, then its platform
+partner of the same stamp; the node can only compute the sample once both are there, so the
+latency is measured from the later of the two. The node runs in its own process, started as a
+user starts it (``python -m mos_monitor.node --ros-args --params-file
+config/mos_monitor.yaml``: primary nsh, compare_models true, sagittal and frontal axes, 26
+topics published per sample), and does all its per-sample work (pairing by stamp, three
+models, debounce, trial bookkeeping).
 
 Matching: the CoM sits at rest near the heel, ``x = -0.05 + seq * 1e-8`` m in the platform
 frame, so the backward margin is ``0.01 + seq * 1e-8`` m and ``seq`` is decoded from the received
 value (no trial is armed, so Δ = 0). A sample whose margin never arrives (1 s drain after the
 run) is a drop.
 
-The baseline is ``bench/echo_node.py`` (same executor, same spin loop, same QoS; one Float64 per
-CoM message, nothing computed), started at the same time under its own names (``/echo/com``,
-``/echo/platform`` → ``/mos_monitor_echo/margin/min``). The measured time alternates between the
-two in slices (``--slice``, 5 s) until each has had ``--duration`` seconds, so that load from
-other processes on the machine falls on both alike; the idle one receives nothing. Reported per
-target and rate: p50/p99/max latency (ms) and drops; then the node/echo p99 ratio against the
-1.1x target and the drops at 1 kHz.
+The baseline is ``bench/echo_node.py`` (same executor, same spin loop, same QoS; it pairs the
+CoM and platform messages of one stamp too and answers one Float64, nothing computed), started
+at the same time under its own names (``/echo/com``, ``/echo/platform`` →
+``/mos_monitor_echo/margin/min``). The measured time alternates between the two in slices
+(``--slice``, 5 s) until each has had ``--duration`` seconds, so that load from other processes
+on the machine falls on both alike; the idle one receives nothing. Reported per target and
+rate: p50/p99/max latency (ms) and drops; then the node/echo p99 ratio against the 1.1x
+target and the drops at 1 kHz. With ``--repeat N`` every rate is run N times (fresh
+processes) and the median ratio is reported too.
 Exit code 0 whatever the figures (they depend on the machine; this is not a test).
 """
 
@@ -34,6 +39,7 @@ import json
 import os
 import random
 import signal
+import statistics
 import subprocess
 import sys
 import threading
@@ -136,10 +142,10 @@ class Target:
         com, plat = self.com, self.plat
         plat.header.stamp.sec = com.header.stamp.sec = sec
         plat.header.stamp.nanosec = com.header.stamp.nanosec = nsec
-        self.plat_pub.publish(plat)
         com.pose.pose.position.x = BASE_X + seq * STEP
+        self.com_pub.publish(com)          # the CoM first, as it often arrives ...
         self.sent_ns[seq] = time.perf_counter_ns()
-        self.com_pub.publish(com)
+        self.plat_pub.publish(plat)        # ... then its platform partner: measured from here
         if measured:
             self.measured.append(seq)
 
@@ -221,8 +227,11 @@ def run_rate(rate: float, duration: float, slice_s: float, executor: str, names:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="seconds per run (60)")
-    parser.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0],
-                        help="CoM rates, Hz (100 1000)")
+    parser.add_argument("--rates", type=float, nargs="+", default=[100.0, 250.0, 1000.0],
+                        help="CoM rates, Hz (100 250 1000)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs per rate, each with fresh processes; the median ratio is "
+                             "reported (1)")
     parser.add_argument("--executor", choices=("single", "events"), default="events",
                         help="executor of the node and of the echo node (events, the node's default)")
     parser.add_argument("--targets", nargs="+", choices=("node", "echo"),
@@ -242,15 +251,16 @@ def main(argv: list[str] | None = None) -> int:
     results: list[Result] = []
     try:
         for rate in args.rates:
-            print(f"running {' and '.join(args.targets)} at {rate:g} Hz, {args.duration:g} s "
-                  f"each in alternating {args.slice:g} s slices ({args.executor} executor) ...",
-                  flush=True)
-            for r in run_rate(rate, args.duration, args.slice, args.executor, args.targets,
-                              workdir):
-                results.append(r)
-                print(f"  {r.target:4s} {r.rate_hz:6g} Hz: p50 {r.p50_ms:.3f} ms  p99 "
-                      f"{r.p99_ms:.3f} ms  max {r.max_ms:.3f} ms  drops {r.drops}/{r.sent}",
-                      flush=True)
+            for run in range(args.repeat):
+                print(f"running {' and '.join(args.targets)} at {rate:g} Hz, {args.duration:g} "
+                      f"s each in alternating {args.slice:g} s slices ({args.executor} "
+                      f"executor), run {run + 1} of {args.repeat} ...", flush=True)
+                for r in run_rate(rate, args.duration, args.slice, args.executor, args.targets,
+                                  workdir):
+                    results.append(r)
+                    print(f"  {r.target:4s} {r.rate_hz:6g} Hz: p50 {r.p50_ms:.3f} ms  p99 "
+                          f"{r.p99_ms:.3f} ms  max {r.max_ms:.3f} ms  drops {r.drops}/{r.sent}",
+                          flush=True)
     finally:
         rclpy.try_shutdown()
 
@@ -260,16 +270,18 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         print(f"{r.target:6s} {r.rate_hz:7g} {r.p50_ms:8.3f} {r.p99_ms:8.3f} {r.max_ms:8.3f} "
               f"{r.drops:6d}/{r.sent:<6d}")
-    by = {(r.target, r.rate_hz): r for r in results}
     for rate in args.rates:
-        node, echo = by.get(("node", rate)), by.get(("echo", rate))
-        if node and echo and echo.p99_ms > 0:
-            ratio = node.p99_ms / echo.p99_ms
-            print(f"{rate:g} Hz: p99 node/echo = {ratio:.2f} (target <= 1.10: "
-                  f"{'PASS' if ratio <= 1.10 else 'FAIL'})")
-        if node and rate >= 1000:
-            print(f"{rate:g} Hz: node drops {node.drops}/{node.sent} "
-                  f"({100.0 * node.drops / max(node.sent, 1):.3f} %)")
+        nodes = [r for r in results if r.target == "node" and r.rate_hz == rate]
+        echoes = [r for r in results if r.target == "echo" and r.rate_hz == rate]
+        ratios = [n.p99_ms / e.p99_ms for n, e in zip(nodes, echoes) if e.p99_ms > 0]
+        if ratios:
+            median = statistics.median(ratios)
+            print(f"{rate:g} Hz: p99 node/echo = {median:.2f} (median of "
+                  f"{', '.join(f'{x:.2f}' for x in ratios)}; target <= 1.10: "
+                  f"{'PASS' if median <= 1.10 else 'FAIL'})")
+        if nodes and rate >= 1000:
+            drops, sent = sum(n.drops for n in nodes), sum(n.sent for n in nodes)
+            print(f"{rate:g} Hz: node drops {drops}/{sent} ({100.0 * drops / max(sent, 1):.3f} %)")
     if args.json:
         args.json.write_text(json.dumps([asdict(r) for r in results], indent=1))
     return 0

@@ -5,10 +5,11 @@ Run:  python bench/echo_node.py [--executor single|events] [--ros-args ...]
 Same executor and spin loop as mos_monitor (``mos_monitor.node.spin_until_stopped``), same QoS
 (sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
 topic names (``~/margin/min``; the benchmark remaps the node name and inputs so that it can run
-beside the real node). Per CoM message it
-publishes one Float64: ``pose.position.x - platform x + 0.06`` (what mos_monitor's backward
-margin is for a CoM at rest with the default bounds), so the benchmark decodes both the same
-way. It keeps the latest platform message like the real node does, but computes nothing else.
+beside the real node). Like mos_monitor it pairs each CoM message with the platform message of
+the same stamp, whichever arrives first, and answers when it has both: one Float64,
+``pose.position.x - platform x + 0.06`` (what mos_monitor's backward margin is for a CoM at
+rest with the default bounds), so the benchmark decodes both the same way. It computes
+nothing else.
 """
 
 from __future__ import annotations
@@ -38,17 +39,39 @@ class EchoNode(Node):
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub = self.create_publisher(Float64, "~/margin/min", qos)
         self._msg = Float64()
-        self._platform_x = 0.0
+        # stamp -> the x of whichever of the pair came first (bounded: partners arrive within
+        # milliseconds)
+        self._com: dict[tuple, float] = {}
+        self._platform: dict[tuple, float] = {}
         self.create_subscription(Odometry, "com", self._on_com, input_qos(False))
         self.create_subscription(Odometry, "platform", self._on_platform, input_qos(False))
         self.get_logger().info("ready: echo")
 
     def _on_platform(self, msg: Odometry) -> None:
-        self._platform_x = msg.pose.pose.position.x
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        com_x = self._com.pop(stamp, None)
+        if com_x is None:
+            _remember(self._platform, stamp, msg.pose.pose.position.x)
+        else:
+            self._answer(com_x, msg.pose.pose.position.x)
 
     def _on_com(self, msg: Odometry) -> None:
-        self._msg.data = msg.pose.pose.position.x - self._platform_x - BACKWARD_BOUND
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        platform_x = self._platform.pop(stamp, None)
+        if platform_x is None:
+            _remember(self._com, stamp, msg.pose.pose.position.x)
+        else:
+            self._answer(msg.pose.pose.position.x, platform_x)
+
+    def _answer(self, com_x: float, platform_x: float) -> None:
+        self._msg.data = com_x - platform_x - BACKWARD_BOUND
         self._pub.publish(self._msg)
+
+
+def _remember(store: dict, stamp: tuple, x: float) -> None:
+    store[stamp] = x
+    if len(store) > 1000:
+        del store[next(iter(store))]
 
 
 def main() -> int:

@@ -27,6 +27,7 @@ exit code 2 and one line naming the parameter.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import signal
 import sys
@@ -36,7 +37,7 @@ from typing import Any, Callable, Optional, Sequence
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point32, PointStamped, PolygonStamped
+from geometry_msgs.msg import PointStamped, PolygonStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult,
@@ -58,14 +59,13 @@ from std_msgs.msg import Bool, Float64, Header
 from . import cdr
 from .diagnostics import DiagnosticsReporter, StatusRecord
 from .model import MODELS, ConfigurationError, load_profiles
-from .monitor import AXIS_DIRECTIONS, Monitor, MonitorSample
+from .monitor import Monitor, MonitorSample
+from .outputs import BOOL, FLOAT64, POINT, POLYGON, Layout, encoder, output_messages
 from .settings import (
     NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, build_settings, check_value,
     load_params_file, package_config_dir, static_bounds,
 )
 
-#: Frame of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
-BOS_FRAME = "bos"
 #: A backward jump of ROS time larger than this (a looped bag, /clock restarted) resets the
 #: monitor: its buffers, filters and trial belong to the time line that was left.
 CLOCK_JUMP_BACK_S = 0.1
@@ -89,6 +89,8 @@ DEFAULT_EXECUTOR = "events"
 EXIT_CONFIG = 2
 
 _BOS_PARAMS = ("bos.forward", "bos.backward", "bos.left", "bos.right")
+#: The message class of each output type.
+_MESSAGE_CLASSES = {FLOAT64: Float64, BOOL: Bool, POINT: PointStamped, POLYGON: PolygonStamped}
 _TYPE_WORDS = {bool: "true or false", int: "a whole number", float: "a floating-point number",
                str: "a string", list: "a list of strings"}
 
@@ -161,41 +163,53 @@ def parse_odometry(data: bytes) -> tuple[int, str, tuple, tuple]:
 
 # -- the node ---------------------------------------------------------------------------------
 
-class _Outputs:
-    """Prebuilt publishers and reusable messages of one set of margin topics."""
+class Publications:
+    """The node's publishers, one per topic of :func:`~mos_monitor.outputs.output_messages`,
+    and for each possible primary model the plan of one sample: (publisher, encoder) pairs.
 
-    __slots__ = ("axes", "min_pub", "min_msg", "step_pub", "step_msg")
+    Messages go out as CDR bytes built by the encoders the replay's output bag uses too
+    (``Publisher.publish`` takes serialized bytes as they are: about half the cost of building
+    a message object, which matters at 26 topics per sample and 1 kHz).
+    """
 
-    def __init__(self, node: Node, prefix: str, axes: Sequence[str], step_qos: QoSProfile,
-                 qos: QoSProfile) -> None:
-        self.axes = []
-        for axis in axes:
-            pair = []
-            for direction in AXIS_DIRECTIONS[axis]:
-                pair.append(node.create_publisher(Float64, f"{prefix}margin/{direction}", qos))
-                pair.append(Float64())
-            self.axes.append(tuple(pair))
-        self.min_pub = node.create_publisher(Float64, f"{prefix}margin/min", qos)
-        self.min_msg = Float64()
-        self.step_pub = node.create_publisher(Bool, f"{prefix}step_predicted", step_qos)
-        self.step_msg = Bool()
+    def __init__(self, node: Node, settings: MonitorSettings, qos: QoSProfile,
+                 latched_qos: QoSProfile) -> None:
+        self.node, self.qos, self.latched_qos = node, qos, latched_qos
+        self.publishers: dict[str, Any] = {}
+        self.plans: dict[int, tuple[Layout, list, list]] = {}
+        self.rebuild(settings)
 
-    def publish(self, margins, step: bool) -> None:
-        msg = self.min_msg
-        msg.data = margins.min
-        self.min_pub.publish(msg)
-        smsg = self.step_msg
-        smsg.data = step
-        self.step_pub.publish(smsg)
-        for (plus_pub, plus_msg, minus_pub, minus_msg), am in zip(self.axes, margins.axes):
-            plus_msg.data = am.plus
-            plus_pub.publish(plus_msg)
-            minus_msg.data = am.minus
-            minus_pub.publish(minus_msg)
+    def rebuild(self, settings: MonitorSettings) -> None:
+        """(Re)make the plans, e.g. after the static bounds changed (a disabled axis's bounds
+        are constants in ~/bos); publishers are made once per topic."""
+        for primary in range(len(MODELS)):
+            layout = Layout(settings.axes, primary)
+            plan, flags = [], []
+            for msg in output_messages(settings, layout):
+                pub = self.publishers.get(msg.topic)
+                if pub is None:
+                    pub = self.node.create_publisher(
+                        _MESSAGE_CLASSES[msg.msgtype], msg.topic,
+                        self.latched_qos if msg.latched else self.qos)
+                    self.publishers[msg.topic] = pub
+                plan.append((pub, encoder(msg)))
+                if msg.latched:
+                    flags.append(pub)
+            self.plans[primary] = (layout, plan, flags)
 
-    def publish_step(self, step: bool) -> None:
-        self.step_msg.data = step
-        self.step_pub.publish(self.step_msg)
+    def publish(self, sample: MonitorSample) -> None:
+        """Every output topic for one sample."""
+        layout, plan, _ = self.plans[sample.primary]
+        vec = layout.build(sample)
+        stamp = sample.stamp_ns
+        for pub, encode in plan:
+            pub.publish(encode(stamp, vec))
+
+    def publish_flags(self, step: bool) -> None:
+        """Every step_predicted topic (latched) set to ``step``."""
+        data = cdr.encode_bool(step)
+        for pub in self.plans[0][2]:
+            pub.publish(data)
 
 
 def _guarded(method: Callable) -> Callable:
@@ -243,28 +257,15 @@ class MonitorNode(Node):
         self._last_step: Optional[bool] = None
         self._diag = DiagnosticsReporter()
 
-        # Publishers: reliable (reaches best-effort and reliable subscribers alike).
+        # Publishers: reliable (reaches best-effort and reliable subscribers alike); the step
+        # flags transient-local, so that a late subscriber sees the current state.
         out_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
         step_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                               reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         axes = self.settings.axes
-        self._primary_out = _Outputs(self, "~/", axes, step_qos, out_qos)
-        self._model_outs: list[Optional[_Outputs]] = [None] * len(MODELS)
-        if self.settings["compare_models"]:
-            self._model_outs = [_Outputs(self, f"~/{m}/", axes, step_qos, out_qos)
-                                for m in MODELS]
-        self._xcom_pub = self.create_publisher(PointStamped, "~/xcom", out_qos)
-        self._xcom_msg = PointStamped()
-        self._xcom_msg.header.frame_id = BOS_FRAME
-        self._bos_pub = self.create_publisher(PolygonStamped, "~/bos", out_qos)
-        self._bos_msg = PolygonStamped()
-        self._bos_msg.header.frame_id = BOS_FRAME
-        self._bos_points = [Point32() for _ in range(4)]
-        self._bos_msg.polygon.points = self._bos_points
-        self._sag = axes.index("sagittal") if "sagittal" in axes else None
-        self._front = axes.index("frontal") if "frontal" in axes else None
+        self._outputs = Publications(self, self.settings, out_qos, step_qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
         # Subscriptions: sensor data (best effort) unless qos.reliable.
@@ -372,6 +373,8 @@ class MonitorNode(Node):
             self.monitor.set_debounce(changes["step.debounce_samples"])
         if bounds is not None:
             self.monitor.set_static_bounds(bounds)
+            # a disabled axis's bounds are constants of ~/bos
+            self._outputs.rebuild(dataclasses.replace(self.settings, values=new))
         self._values = new
         if changes:
             self.get_logger().info("parameters changed: " + ", ".join(
@@ -456,53 +459,12 @@ class MonitorNode(Node):
 
     def _publish(self, sample: MonitorSample) -> None:
         """Every output topic for one computed CoM sample (the Monitor's ``emit``)."""
-        sec, nanosec = divmod(sample.stamp_ns, 1_000_000_000)
-        margins = sample.margins
-        primary = sample.primary
-        pm = margins[primary]
-        step = sample.step[primary]
-        self._primary_out.publish(pm, step)
-        self._last_step = step
-
-        axes = pm.axes
-        sag, front = self._sag, self._front
-        xmsg = self._xcom_msg
-        xstamp = xmsg.header.stamp
-        xstamp.sec = sec
-        xstamp.nanosec = nanosec
-        point = xmsg.point
-        point.x = axes[sag].xcom if sag is not None else 0.0
-        point.y = axes[front].xcom if front is not None else 0.0
-        self._xcom_pub.publish(xmsg)
-
-        values = self._values
-        if sag is not None:
-            fwd, bwd = axes[sag].bos_upper, axes[sag].bos_lower
-        else:
-            fwd, bwd = values["bos.forward"], values["bos.backward"]
-        if front is not None:
-            left, right = axes[front].bos_upper, axes[front].bos_lower
-        else:
-            left, right = values["bos.left"], values["bos.right"]
-        pts = self._bos_points
-        pts[0].x, pts[0].y = fwd, left
-        pts[1].x, pts[1].y = fwd, right
-        pts[2].x, pts[2].y = bwd, right
-        pts[3].x, pts[3].y = bwd, left
-        bmsg = self._bos_msg
-        bmsg.header.stamp = xstamp
-        self._bos_pub.publish(bmsg)
-
-        for out, m, s in zip(self._model_outs, margins, sample.step):
-            if out is not None:
-                out.publish(m, s)
+        self._outputs.publish(sample)
+        self._last_step = sample.step[sample.primary]
 
     def _publish_steps(self, step: bool) -> None:
         self._last_step = step
-        self._primary_out.publish_step(step)
-        for out in self._model_outs:
-            if out is not None:
-                out.publish_step(step)
+        self._outputs.publish_flags(step)
 
     @_guarded
     def _on_diagnostics_timer(self) -> None:

@@ -59,7 +59,10 @@ import numpy as np
 from . import cdr
 from .bagread import BagError, discover_bags, open_bag
 from .model import MODELS, ConfigurationError
-from .monitor import AXIS_DIRECTIONS, FAULTS, Monitor
+from .monitor import FAULTS, Monitor
+from .outputs import (
+    BOS_FRAME, POINT, POLYGON, Layout, OutMsg, bos_corners, encode, output_messages,
+)
 from .rosargs import RosArgs, RosArgsError, parse_ros_args
 from .settings import NODE_NAME, MonitorSettings, build_settings, load_params_file, package_config_dir
 from .summary import TrialResult, TrialTracker, format_table, write_csv
@@ -67,15 +70,11 @@ from .summary import TrialResult, TrialTracker, format_table, write_csv
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_OUTPUT = 0, 1, 2, 3, 4, 5
 EXIT_INTERRUPTED = 130
 
-#: frame_id of ~/xcom and ~/bos (the node's BOS_FRAME; not imported to keep rclpy out).
-BOS_FRAME = "bos"
 #: Ground-truth step onsets written by the simulator (std_msgs/Header, stamp = foot-off).
 SIM_STEP_TOPIC = "/sim/step"
 #: Input types per role.
 ODOMETRY = "nav_msgs/msg/Odometry"
 HEADER = "std_msgs/msg/Header"
-POINT = "geometry_msgs/msg/PointStamped"
-POLYGON = "geometry_msgs/msg/PolygonStamped"
 #: CoM samples per output chunk (and per CSV write).
 BATCH = 2048
 #: Samples kept from before a trial's start, for its figure.
@@ -98,204 +97,7 @@ class OutputError(Exception):
     """An output that exists or cannot be written (exit 5)."""
 
 
-# -- the output layout ----------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Layout:
-    """Where each number of a sample lives in the flat per-sample vector, and the CSV columns.
-
-    The vector, built per CoM sample by :meth:`build` (floats; flags as bools):
-
-    * per model (:data:`MODELS` order): per enabled axis ``plus, minus``; then ``min``,
-      ``step`` — exactly the CSV's mandated columns, in CSV order;
-    * the CoM position, then velocity, relative to the platform, per axis;
-    * the primary model's ``xcom, bos_upper, bos_lower`` per axis (for ~/xcom and ~/bos);
-    * with ``detail``: every model's ``xcom, bos_upper, bos_lower`` per axis.
-    """
-
-    axes: tuple[str, ...]
-    primary: int = 0
-    #: add each model's xcom and adjusted BoS bounds to the CSV (``--csv-detail``)
-    detail: bool = False
-
-    @property
-    def na(self) -> int:
-        return len(self.axes)
-
-    @property
-    def block(self) -> int:
-        return 2 * self.na + 2
-
-    def plus(self, model: int, axis: int) -> int:
-        return model * self.block + 2 * axis
-
-    def minus(self, model: int, axis: int) -> int:
-        return self.plus(model, axis) + 1
-
-    def min(self, model: int) -> int:
-        return model * self.block + 2 * self.na
-
-    def step(self, model: int) -> int:
-        return self.min(model) + 1
-
-    def position(self, axis: int) -> int:
-        return len(MODELS) * self.block + axis
-
-    def velocity(self, axis: int) -> int:
-        return len(MODELS) * self.block + self.na + axis
-
-    def primary_field(self, axis: int, name: str) -> int:
-        """Index of the primary model's ``xcom``, ``bos_upper`` or ``bos_lower``."""
-        return (len(MODELS) * self.block + 2 * self.na + 3 * axis
-                + ("xcom", "bos_upper", "bos_lower").index(name))
-
-    def detail_field(self, model: int, axis: int, name: str) -> int:
-        return (len(MODELS) * self.block + 5 * self.na + 3 * (model * self.na + axis)
-                + ("xcom", "bos_upper", "bos_lower").index(name))
-
-    @property
-    def size(self) -> int:
-        return len(MODELS) * self.block + 5 * self.na + (3 * len(MODELS) * self.na
-                                                        if self.detail else 0)
-
-    def build(self, sample) -> list:
-        """The vector of one :class:`~mos_monitor.monitor.MonitorSample`."""
-        vec: list = []
-        extend, append = vec.extend, vec.append
-        for m, s in zip(sample.margins, sample.step):
-            for am in m.axes:
-                extend(am[3:])                    # AxisMargin: xcom, upper, lower, plus, minus
-            append(m.min)
-            append(s)
-        extend(sample.position)
-        extend(sample.velocity)
-        for am in sample.margins[self.primary].axes:
-            extend(am[:3])
-        if self.detail:
-            for m in sample.margins:
-                for am in m.axes:
-                    extend(am[:3])
-        return vec
-
-    # -- CSV ------------------------------------------------------------------------------------
-
-    def csv_columns(self) -> list[tuple[str, int, str]]:
-        """(column, vector index, %-format) after ``stamp_ns, t_trial_s`` and before ``trial``."""
-        cols = []
-        for k, m in enumerate(MODELS):
-            for a, axis in enumerate(self.axes):
-                up, down = AXIS_DIRECTIONS[axis]
-                cols.append((f"{m}_margin_{up}", self.plus(k, a), "%.17g"))
-                cols.append((f"{m}_margin_{down}", self.minus(k, a), "%.17g"))
-            cols.append((f"{m}_margin_min", self.min(k), "%.17g"))
-            cols.append((f"{m}_step_predicted", self.step(k), "%d"))
-        for a, axis in enumerate(self.axes):
-            cols.append((f"com_pos_{axis}", self.position(a), "%.17g"))
-            cols.append((f"com_vel_{axis}", self.velocity(a), "%.17g"))
-        if not self.detail:
-            return cols
-        for k, m in enumerate(MODELS):
-            for a, axis in enumerate(self.axes):
-                up, down = AXIS_DIRECTIONS[axis]
-                cols.append((f"{m}_xcom_{axis}", self.detail_field(k, a, "xcom"), "%.17g"))
-                cols.append((f"{m}_bos_{up}", self.detail_field(k, a, "bos_upper"), "%.17g"))
-                cols.append((f"{m}_bos_{down}", self.detail_field(k, a, "bos_lower"), "%.17g"))
-        return cols
-
-    def csv_header(self) -> str:
-        return ",".join(["stamp_ns", "t_trial_s"] + [c for c, _, _ in self.csv_columns()]
-                        + ["trial"]) + "\n"
-
-    def csv_format(self) -> tuple[str, str, list[int]]:
-        """(row format with a trial time, row format without one, vector index of each
-        value column)."""
-        cols = self.csv_columns()
-        rest = ",".join(f for _, _, f in cols) + ",%d\n"
-        return "%d,%.17g," + rest, "%d,%s," + rest, [i for _, i, _ in cols]
-
-
-@dataclass(frozen=True)
-class OutMsg:
-    """One output message per sample: topic, type, and where its values come from.
-
-    ``src``: for f64/bool a vector index; for point (x, y) and for polygon (fwd, bwd, left,
-    right), each a vector index (int) or a constant (float).
-    """
-
-    topic: str
-    kind: str          # f64 | bool | point | polygon
-    src: Any
-
-    @property
-    def msgtype(self) -> str:
-        return {"f64": "std_msgs/msg/Float64", "bool": "std_msgs/msg/Bool",
-                "point": POINT, "polygon": POLYGON}[self.kind]
-
-
-def output_messages(settings: MonitorSettings, layout: Layout, ros: RosArgs) -> list[OutMsg]:
-    """The node's publications for one sample, in the node's order (DESIGN §2, node.py)."""
-    node = NODE_NAME
-
-    def topic(name: str) -> str:
-        return ros.resolve_topic(name, node)
-
-    axes = layout.axes
-    out: list[OutMsg] = []
-
-    def margins(prefix: str, k: int) -> None:
-        for a, axis in enumerate(axes):
-            up, down = AXIS_DIRECTIONS[axis]
-            out.append(OutMsg(topic(f"{prefix}margin/{up}"), "f64", layout.plus(k, a)))
-            out.append(OutMsg(topic(f"{prefix}margin/{down}"), "f64", layout.minus(k, a)))
-        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.min(k)))
-        out.append(OutMsg(topic(f"{prefix}step_predicted"), "bool", layout.step(k)))
-
-    margins("~/", layout.primary)
-    sag = axes.index("sagittal") if "sagittal" in axes else None
-    front = axes.index("frontal") if "frontal" in axes else None
-    x = layout.primary_field(sag, "xcom") if sag is not None else 0.0
-    y = layout.primary_field(front, "xcom") if front is not None else 0.0
-    out.append(OutMsg(topic("~/xcom"), "point", (x, y)))
-    values = settings.values
-    if sag is not None:
-        fwd, bwd = layout.primary_field(sag, "bos_upper"), layout.primary_field(sag, "bos_lower")
-    else:
-        fwd, bwd = float(values["bos.forward"]), float(values["bos.backward"])
-    if front is not None:
-        left = layout.primary_field(front, "bos_upper")
-        right = layout.primary_field(front, "bos_lower")
-    else:
-        left, right = float(values["bos.left"]), float(values["bos.right"])
-    out.append(OutMsg(topic("~/bos"), "polygon", (fwd, bwd, left, right)))
-    if settings["compare_models"]:
-        for k, m in enumerate(MODELS):
-            margins(f"~/{m}/", k)
-    return out
-
-
-def layout_for(settings: MonitorSettings, detail: bool = False) -> Layout:
-    return Layout(settings.axes, settings.primary, detail)
-
-
 # -- the output bag -------------------------------------------------------------------------------
-
-def _value(vec, src) -> float:
-    return vec[src] if isinstance(src, int) else src
-
-
-def _encode(msg: OutMsg, stamp: int, vec) -> bytes:
-    """One output message as CDR (the slow path, and the reference for the fast one)."""
-    if msg.kind == "f64":
-        return cdr.encode_float64(vec[msg.src])
-    if msg.kind == "bool":
-        return cdr.encode_bool(bool(vec[msg.src]))
-    if msg.kind == "point":
-        x, y = msg.src
-        return cdr.encode_point_stamped(stamp, BOS_FRAME, (_value(vec, x), _value(vec, y), 0.0))
-    fwd, bwd, left, right = (_value(vec, s) for s in msg.src)
-    return cdr.encode_polygon_stamped(stamp, BOS_FRAME, [(fwd, left, 0.0), (fwd, right, 0.0),
-                                                          (bwd, right, 0.0), (bwd, left, 0.0)])
-
 
 class _ChunkPacker:
     """Builds MCAP chunks of fixed-size message records with numpy and hands them to the
@@ -321,7 +123,7 @@ class _ChunkPacker:
         fields = []      # (byte offset, kind, source)
         rec_offsets = []
         for m, cid in zip(messages, self.ids):
-            data = _encode(m, 0, _ZeroVec())
+            data = encode(m, 0, _ZeroVec())
             start = len(template)
             rec_offsets.append(start)
             template += struct.pack("<BQHIQQ", 0x05, 22 + len(data), cid, 0, 0, 0) + data
@@ -341,9 +143,7 @@ class _ChunkPacker:
                         self._const_or_field(template, fields, base + 8 * j, src, "f64")
                 else:
                     base = d + head + ((-head) & 3) + 4
-                    fwd, bwd, left, right = m.src
-                    for j, (sx, sy) in enumerate(((fwd, left), (fwd, right), (bwd, right),
-                                                  (bwd, left))):
+                    for j, (sx, sy) in enumerate(bos_corners(m.src)):
                         self._const_or_field(template, fields, base + 12 * j, sx, "f32")
                         self._const_or_field(template, fields, base + 12 * j + 4, sy, "f32")
         self.row = len(template)
@@ -559,7 +359,7 @@ class OutputBag:
             return
         for stamp, vec in zip(stamps.tolist(), values.tolist()):
             for m in self.messages:
-                self.bag.write_raw(m.topic, stamp, _encode(m, stamp, vec))
+                self.bag.write_raw(m.topic, stamp, encode(m, stamp, vec))
 
     def copy(self, topic: str, log_time: int, raw: bytes) -> None:
         if self.packer is not None:
@@ -896,7 +696,8 @@ def _replay(job: Job, result: BagResult) -> None:
                 "detect the onset from the platform: --profile NAME -p onset.source:=platform")
         if not report.complete:
             result.lines.append(f"{job.bag}: the input is damaged; salvaging:")
-        messages = output_messages(settings, layout_for(settings, job.csv_detail), ros)
+        messages = output_messages(settings, Layout.of(settings, job.csv_detail),
+                                   lambda name: ros.resolve_topic(name, node))
         copy_topics = {}
         if job.copy_inputs:
             from .bagwrite import typestore
@@ -917,7 +718,7 @@ def _replay(job: Job, result: BagResult) -> None:
                             copy_topics=copy_topics, fast=job.fast_writer)
             writers.append(out)
             csv = CsvSink(paths["csv"], force=job.force,
-                          layout=layout_for(settings, job.csv_detail), parallel=job.parallel_csv)
+                          layout=Layout.of(settings, job.csv_detail), parallel=job.parallel_csv)
             writers.append(csv)
             stats = _stream(job, settings, bag, topics, step_topic, out, csv, result, writers)
         except BaseException:
@@ -1051,7 +852,7 @@ class _Run:
                  writers: list) -> None:
         self.job, self.settings, self.out, self.csv, self.writers = (
             job, settings, out, csv, writers)
-        self.layout = layout = layout_for(settings, job.csv_detail)
+        self.layout = layout = Layout.of(settings, job.csv_detail)
         self.monitor = Monitor(settings, self._on_sample)
         self.primary = MODELS[settings.primary]
         self.min_index = [layout.min(k) for k in range(len(MODELS))]

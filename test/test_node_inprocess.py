@@ -24,7 +24,7 @@ from mos_monitor.node import (  # noqa: E402
     MonitorNode, params_files, parse_odometry, pop_executor_option,
 )
 from mos_monitor.settings import PARAMETERS, build_settings  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from ros_helpers import trigger, write_params  # noqa: E402
 from ros_helpers import odometry as odometry_msg  # noqa: E402
 
@@ -41,7 +41,8 @@ def odometry(*args, **kwargs) -> bytes:
 
 
 class Spy:
-    """Replaces ``publish`` of every publisher of the node's own topics; records messages."""
+    """Replaces ``publish`` of every publisher of the node's own topics; records messages
+    (serialized ones, as the node publishes its outputs, are deserialized)."""
 
     def __init__(self, node: MonitorNode) -> None:
         self.sent: dict[str, list] = {}
@@ -49,7 +50,13 @@ class Spy:
             topic = pub.topic_name
             if topic.startswith("/mos_monitor/") or topic == "/diagnostics":
                 self.sent[topic] = []
-                pub.publish = self.sent[topic].append
+                pub.publish = self._recorder(self.sent[topic], pub.msg_type)
+
+    @staticmethod
+    def _recorder(store: list, msg_type):
+        def record(msg) -> None:
+            store.append(deserialize_message(msg, msg_type) if isinstance(msg, bytes) else msg)
+        return record
 
     def clear(self) -> None:
         for v in self.sent.values():

@@ -35,10 +35,12 @@ def bits(x: float) -> bytes:
     return struct.pack("<d", x)
 
 
-def snapshot(msg):
-    """The published values of a (reused, mutable) message object, as they go on the wire
-    (serialized now: Point32 coordinates become float32 there)."""
-    msg = deserialize_message(serialize_message(msg), type(msg))
+def snapshot(msg, msg_type):
+    """The published values of a message as they go on the wire: serialized bytes as they
+    are, a (reused, mutable) message object serialized now (Point32 coordinates become
+    float32 there)."""
+    raw = msg if isinstance(msg, bytes) else serialize_message(msg)
+    msg = deserialize_message(raw, msg_type)
     name = type(msg).__name__
     if name in ("Float64", "Bool"):
         return msg.data
@@ -65,7 +67,8 @@ def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
             topic = pub.topic_name
             if topic.startswith("/mos_monitor/"):
                 sent[topic] = []
-                pub.publish = (lambda store: lambda msg: store.append(snapshot(msg)))(sent[topic])
+                pub.publish = (lambda store, t: lambda msg: store.append(snapshot(msg, t)))(
+                    sent[topic], pub.msg_type)
         subs = {s.topic_name: s for s in node.subscriptions}
         clock = [0]
         node.receive_clock = lambda: clock[0]       # receive time = log time, as in replay
@@ -142,4 +145,3 @@ def check_node_equals_replay(tmp_path, bag, profile, extra):
         assert len(node[topic]) == len(values), topic
         bad = [k for k, (a, b) in enumerate(zip(values, node[topic])) if not same(a, b)]
         assert not bad, (topic, bad[:3], values[bad[0]], node[topic][bad[0]])
-    assert replay.BOS_FRAME == node_module.BOS_FRAME

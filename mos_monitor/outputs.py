@@ -1,0 +1,255 @@
+"""The outputs of one CoM sample, declared once: topics, types, values, frame and bytes.
+
+The live node publishes them, the replay writes them into its output bag and CSV; both take
+the list from :func:`output_messages` and the bytes from :func:`encoder`, so that a topic, its
+type, the values it carries, the BoS polygon's corner order and the ``bos`` frame are written
+down here only. No ROS import: the messages are plain little-endian CDR
+(:mod:`mos_monitor.cdr`), which rclpy publishes as they are.
+
+A sample is first flattened into one vector (:class:`Layout`); each :class:`OutMsg` says where
+its values are in that vector.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from . import cdr
+from .model import MODELS
+from .monitor import AXIS_DIRECTIONS, MonitorSample
+from .settings import MonitorSettings
+
+#: frame_id of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
+BOS_FRAME = "bos"
+FLOAT64 = "std_msgs/msg/Float64"
+BOOL = "std_msgs/msg/Bool"
+POINT = "geometry_msgs/msg/PointStamped"
+POLYGON = "geometry_msgs/msg/PolygonStamped"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each number of a sample lives in the flat per-sample vector, and the CSV columns.
+
+    The vector, built per CoM sample by :meth:`build` (floats; flags as bools):
+
+    * per model (:data:`MODELS` order): per enabled axis ``plus, minus``; then ``min``,
+      ``step`` — exactly the CSV's mandated columns, in CSV order;
+    * the CoM position, then velocity, relative to the platform, per axis;
+    * the primary model's ``xcom, bos_upper, bos_lower`` per axis (for ~/xcom and ~/bos);
+    * with ``detail``: every model's ``xcom, bos_upper, bos_lower`` per axis.
+    """
+
+    axes: tuple[str, ...]
+    primary: int = 0
+    #: add each model's xcom and adjusted BoS bounds to the CSV (``--csv-detail``)
+    detail: bool = False
+
+    @classmethod
+    def of(cls, settings: MonitorSettings, detail: bool = False) -> "Layout":
+        """The layout for ``settings`` (its axes and primary model)."""
+        return cls(settings.axes, settings.primary, detail)
+
+    @property
+    def na(self) -> int:
+        return len(self.axes)
+
+    @property
+    def block(self) -> int:
+        return 2 * self.na + 2
+
+    def plus(self, model: int, axis: int) -> int:
+        return model * self.block + 2 * axis
+
+    def minus(self, model: int, axis: int) -> int:
+        return self.plus(model, axis) + 1
+
+    def min(self, model: int) -> int:
+        return model * self.block + 2 * self.na
+
+    def step(self, model: int) -> int:
+        return self.min(model) + 1
+
+    def position(self, axis: int) -> int:
+        return len(MODELS) * self.block + axis
+
+    def velocity(self, axis: int) -> int:
+        return len(MODELS) * self.block + self.na + axis
+
+    def primary_field(self, axis: int, name: str) -> int:
+        """Index of the primary model's ``xcom``, ``bos_upper`` or ``bos_lower``."""
+        return (len(MODELS) * self.block + 2 * self.na + 3 * axis
+                + ("xcom", "bos_upper", "bos_lower").index(name))
+
+    def detail_field(self, model: int, axis: int, name: str) -> int:
+        return (len(MODELS) * self.block + 5 * self.na + 3 * (model * self.na + axis)
+                + ("xcom", "bos_upper", "bos_lower").index(name))
+
+    @property
+    def size(self) -> int:
+        return len(MODELS) * self.block + 5 * self.na + (3 * len(MODELS) * self.na
+                                                        if self.detail else 0)
+
+    def build(self, sample: MonitorSample) -> list:
+        """The vector of one :class:`~mos_monitor.monitor.MonitorSample`."""
+        vec: list = []
+        extend, append = vec.extend, vec.append
+        for m, s in zip(sample.margins, sample.step):
+            for am in m.axes:
+                extend(am[3:])                    # AxisMargin: xcom, upper, lower, plus, minus
+            append(m.min)
+            append(s)
+        extend(sample.position)
+        extend(sample.velocity)
+        for am in sample.margins[self.primary].axes:
+            extend(am[:3])
+        if self.detail:
+            for m in sample.margins:
+                for am in m.axes:
+                    extend(am[:3])
+        return vec
+
+    # -- CSV ------------------------------------------------------------------------------------
+
+    def csv_columns(self) -> list[tuple[str, int, str]]:
+        """(column, vector index, %-format) after ``stamp_ns, t_trial_s`` and before ``trial``."""
+        cols = []
+        for k, m in enumerate(MODELS):
+            for a, axis in enumerate(self.axes):
+                up, down = AXIS_DIRECTIONS[axis]
+                cols.append((f"{m}_margin_{up}", self.plus(k, a), "%.17g"))
+                cols.append((f"{m}_margin_{down}", self.minus(k, a), "%.17g"))
+            cols.append((f"{m}_margin_min", self.min(k), "%.17g"))
+            cols.append((f"{m}_step_predicted", self.step(k), "%d"))
+        for a, axis in enumerate(self.axes):
+            cols.append((f"com_pos_{axis}", self.position(a), "%.17g"))
+            cols.append((f"com_vel_{axis}", self.velocity(a), "%.17g"))
+        if not self.detail:
+            return cols
+        for k, m in enumerate(MODELS):
+            for a, axis in enumerate(self.axes):
+                up, down = AXIS_DIRECTIONS[axis]
+                cols.append((f"{m}_xcom_{axis}", self.detail_field(k, a, "xcom"), "%.17g"))
+                cols.append((f"{m}_bos_{up}", self.detail_field(k, a, "bos_upper"), "%.17g"))
+                cols.append((f"{m}_bos_{down}", self.detail_field(k, a, "bos_lower"), "%.17g"))
+        return cols
+
+    def csv_header(self) -> str:
+        return ",".join(["stamp_ns", "t_trial_s"] + [c for c, _, _ in self.csv_columns()]
+                        + ["trial"]) + "\n"
+
+    def csv_format(self) -> tuple[str, str, list[int]]:
+        """(row format with a trial time, row format without one, vector index of each
+        value column)."""
+        cols = self.csv_columns()
+        rest = ",".join(f for _, _, f in cols) + ",%d\n"
+        return "%d,%.17g," + rest, "%d,%s," + rest, [i for _, i, _ in cols]
+
+
+@dataclass(frozen=True)
+class OutMsg:
+    """One output message per sample: topic, type, and where its values come from.
+
+    ``src``: for f64/bool a vector index; for point (x, y) and for polygon (fwd, bwd, left,
+    right), each a vector index (int) or a constant (float).
+    """
+
+    topic: str
+    kind: str          # f64 | bool | point | polygon
+    src: Any
+
+    @property
+    def msgtype(self) -> str:
+        return {"f64": FLOAT64, "bool": BOOL, "point": POINT, "polygon": POLYGON}[self.kind]
+
+    @property
+    def latched(self) -> bool:
+        """Published transient-local: the step flags, so a late subscriber sees the state."""
+        return self.kind == "bool"
+
+
+def _same(name: str) -> str:
+    return name
+
+
+def output_messages(settings: MonitorSettings, layout: Layout,
+                    topic: Callable[[str], str] = _same) -> list[OutMsg]:
+    """The node's publications for one sample, in publishing order (README, "The live node").
+
+    Args:
+        settings: which axes and models, and the static bounds of a disabled axis.
+        layout: the vector the values come from (its primary model fills ``~/``).
+        topic: resolves a name as the node writes it (``~/margin/min``) to the topic; by
+            default the names stay as written (the node's publishers resolve them).
+    """
+    axes = layout.axes
+    out: list[OutMsg] = []
+
+    def margins(prefix: str, k: int) -> None:
+        for a, axis in enumerate(axes):
+            up, down = AXIS_DIRECTIONS[axis]
+            out.append(OutMsg(topic(f"{prefix}margin/{up}"), "f64", layout.plus(k, a)))
+            out.append(OutMsg(topic(f"{prefix}margin/{down}"), "f64", layout.minus(k, a)))
+        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.min(k)))
+        out.append(OutMsg(topic(f"{prefix}step_predicted"), "bool", layout.step(k)))
+
+    margins("~/", layout.primary)
+    sag = axes.index("sagittal") if "sagittal" in axes else None
+    front = axes.index("frontal") if "frontal" in axes else None
+    x = layout.primary_field(sag, "xcom") if sag is not None else 0.0
+    y = layout.primary_field(front, "xcom") if front is not None else 0.0
+    out.append(OutMsg(topic("~/xcom"), "point", (x, y)))
+    values = settings.values
+    if sag is not None:
+        fwd, bwd = layout.primary_field(sag, "bos_upper"), layout.primary_field(sag, "bos_lower")
+    else:
+        fwd, bwd = float(values["bos.forward"]), float(values["bos.backward"])
+    if front is not None:
+        left = layout.primary_field(front, "bos_upper")
+        right = layout.primary_field(front, "bos_lower")
+    else:
+        left, right = float(values["bos.left"]), float(values["bos.right"])
+    out.append(OutMsg(topic("~/bos"), "polygon", (fwd, bwd, left, right)))
+    if settings["compare_models"]:
+        for k, m in enumerate(MODELS):
+            margins(f"~/{m}/", k)
+    return out
+
+
+def bos_corners(src: Sequence) -> list[tuple[Any, Any]]:
+    """The adjusted BoS rectangle's corners (x, y) from ``(forward, backward, left, right)``:
+    front-left, front-right, back-right, back-left (a closed outline for RViz/Foxglove)."""
+    fwd, bwd, left, right = src
+    return [(fwd, left), (fwd, right), (bwd, right), (bwd, left)]
+
+
+_F64 = struct.Struct("<4sd")
+
+
+def encoder(msg: OutMsg) -> Callable[[int, Sequence], bytes]:
+    """A function ``(stamp_ns, vector) -> CDR bytes`` of ``msg`` (built once, called per
+    sample)."""
+    src = msg.src
+    if msg.kind == "f64":
+        pack, enc = _F64.pack, cdr.ENCAPSULATION_LE
+        return lambda stamp, vec: pack(enc, vec[src])
+    if msg.kind == "bool":
+        return lambda stamp, vec: cdr.encode_bool(bool(vec[src]))
+
+    def value(s):
+        return (lambda vec: vec[s]) if isinstance(s, int) else (lambda vec, c=float(s): c)
+
+    if msg.kind == "point":
+        gx, gy = value(src[0]), value(src[1])
+        return lambda stamp, vec: cdr.encode_point_stamped(stamp, BOS_FRAME,
+                                                           (gx(vec), gy(vec), 0.0))
+    corners = [(value(x), value(y)) for x, y in bos_corners(src)]
+    return lambda stamp, vec: cdr.encode_polygon_stamped(
+        stamp, BOS_FRAME, [(gx(vec), gy(vec), 0.0) for gx, gy in corners])
+
+
+def encode(msg: OutMsg, stamp_ns: int, vec: Sequence) -> bytes:
+    """One output message as CDR bytes (:func:`encoder`, for a single use)."""
+    return encoder(msg)(stamp_ns, vec)
