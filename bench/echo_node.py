@@ -25,8 +25,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from mos_monitor import rosconfig  # noqa: E402
 from mos_monitor.node import (  # noqa: E402
-    StopFlag, input_qos, pop_executor_option, spin_until_stopped,
+    StopFlag, input_qos, program_options, spin_until_stopped,
 )
 
 BACKWARD_BOUND = -0.06
@@ -52,9 +53,9 @@ class EchoNode(Node):
 
 
 def main() -> int:
-    kind, args = pop_executor_option(sys.argv)
+    kind = program_options(rosconfig.program_args(sys.argv)[1:]).executor
     stop = StopFlag().install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = EchoNode()
     try:
         spin_until_stopped(node, stop, kind)

@@ -21,47 +21,43 @@ Topics (remappable; ``~`` = ``/mos_monitor``):
 Executor: a SingleThreadedExecutor (or the EventsExecutor with ``--executor events``) driven by
 ``spin_once(timeout_sec=0.1)`` until SIGINT or SIGTERM sets a flag, so Ctrl-C and SIGTERM stop
 the node within ~0.1 s with exit code 0. Never the MultiThreadedExecutor: in rclpy 7.1.6 it
-drops most messages (shared ROS_ON_PYPI.md). An invalid configuration ends the process with
-exit code 2 and one line naming the parameter.
+drops most messages (shared ROS_ON_PYPI.md). The command line, the params files and the
+parameters are read by rcl (:mod:`mos_monitor.rosconfig`, shared with the replay); an invalid
+configuration, a params file with no section for this node or an unknown parameter name ends the
+process with exit code 2 and one line naming it.
 """
 
 from __future__ import annotations
 
+import argparse
 import functools
 import signal
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point32, PointStamped, PolygonStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
+from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.exceptions import (
-    InvalidParameterTypeException, InvalidParameterValueException, ParameterException,
-)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
 )
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool, Float64, Header
 
-from . import cdr
+from . import cdr, rosconfig
 from .diagnostics import DiagnosticsReporter, StatusRecord
-from .model import MODELS, ConfigurationError, load_profiles
+from .model import MODELS, ConfigurationError
 from .monitor import AXIS_DIRECTIONS, Monitor, MonitorSample
 from .settings import (
-    NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, build_settings, check_value,
-    load_params_file, package_config_dir, static_bounds,
+    NODE_NAME, SPECS, MonitorSettings, build_settings, check_value, static_bounds,
 )
 
 #: Frame of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
@@ -89,50 +85,6 @@ DEFAULT_EXECUTOR = "events"
 EXIT_CONFIG = 2
 
 _BOS_PARAMS = ("bos.forward", "bos.backward", "bos.left", "bos.right")
-_TYPE_WORDS = {bool: "true or false", int: "a whole number", float: "a floating-point number",
-               str: "a string", list: "a list of strings"}
-
-
-# -- parameters -------------------------------------------------------------------------------
-
-def parameter_descriptor(spec: ParamSpec, choices: Optional[Sequence[str]] = None
-                         ) -> ParameterDescriptor:
-    """The ROS descriptor of one :class:`ParamSpec`: type, description (with units), range,
-    read-only flag, and the choices in ``additional_constraints``."""
-    kind = spec.kind
-    ptype = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
-             list: ParameterType.PARAMETER_STRING_ARRAY}[kind]
-    desc = ParameterDescriptor(name=spec.name, type=ptype, description=spec.description,
-                               read_only=spec.read_only)
-    if kind is float and spec.minimum is not None and spec.maximum is not None:
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
-    elif kind is int and spec.minimum is not None and spec.maximum is not None:
-        desc.integer_range = [IntegerRange(
-            from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
-    options = choices if choices is not None else spec.choices
-    if options is not None:
-        prefix = "each one of" if kind is list else "one of"
-        desc.additional_constraints = f"{prefix}: {', '.join(options)}"
-    elif spec.minimum is not None or spec.maximum is not None:
-        desc.additional_constraints = f"from {spec.minimum} to {spec.maximum}"
-    return desc
-
-
-def params_files(args: Sequence[str]) -> list[str]:
-    """The ``--params-file`` paths given inside ``--ros-args`` sections of ``args``."""
-    out, in_ros, it = [], False, iter(args)
-    for token in it:
-        if token == "--ros-args":
-            in_ros = True
-        elif token == "--":
-            in_ros = False
-        elif in_ros and token == "--params-file":
-            path = next(it, None)
-            if path is not None:
-                out.append(path)
-    return out
 
 
 def _stamp_ns(stamp: TimeMsg) -> int:
@@ -218,22 +170,34 @@ def _guarded(method: Callable) -> Callable:
 class MonitorNode(Node):
     """The ``mos_monitor`` node.
 
+    Its parameters are declared from the table (:func:`mos_monitor.rosconfig.declare_parameters`)
+    and take rcl's values: params files and ``-p`` of the context's arguments and of
+    ``cli_args``, and ``parameter_overrides``.
+
     Args:
-        params_files: ``--params-file`` paths to check for unknown parameter names (rcl
-            silently ignores them; a typo in a lab's YAML must not go unnoticed).
-        **kwargs: passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides`` in tests).
+        params_files: the ``--params-file`` paths of the process's command line
+            (:func:`mos_monitor.rosconfig.params_files`); each must have a section for this node.
+            Those of ``cli_args`` are checked too.
+        **kwargs: passed to :class:`rclpy.node.Node` (e.g. ``context``, or
+            ``parameter_overrides`` in tests).
 
     Raises:
-        ConfigurationError: an invalid parameter value, naming the parameter.
+        ConfigurationError: an invalid parameter value or an unknown parameter name, naming it;
+            :class:`~mos_monitor.rosconfig.CommandLineError`: a params file that has no section
+            for this node.
     """
 
     def __init__(self, *, params_files: Sequence[str] = (), **kwargs: Any) -> None:
-        super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
+        name = kwargs.pop("node_name", NODE_NAME)
+        super().__init__(name, **kwargs)
         self.internal_errors = 0
         self.last_internal_error = ""
-        for path in params_files:
-            load_params_file(path, self.get_name())
-        values, profiles = self._declare_parameters()
+        files = [*params_files, *rosconfig.params_files(kwargs.get("cli_args") or ())]
+        try:
+            values, profiles = rosconfig.declare_parameters(self, name, kwargs, files)
+        except BaseException:
+            self.destroy_node()
+            raise
         self.settings: MonitorSettings = build_settings(values, profiles=profiles)
         self.monitor = Monitor(self.settings)
         self._values = dict(self.settings.values)
@@ -291,51 +255,6 @@ class MonitorNode(Node):
             f"profile {self.settings['profile'] or '(none)'}, onset {self.settings['onset.source']},"
             f" com {self.settings['com.msg_type']}, "
             f"{'reliable' if self.settings['qos.reliable'] else 'best-effort'} inputs")
-
-    # -- start-up ----------------------------------------------------------------------------
-
-    def _declare_parameters(self) -> tuple[dict[str, Any], dict]:
-        values: dict[str, Any] = {}
-        profiles = None
-        for spec in PARAMETERS:
-            choices = None
-            if spec.name == "profile":
-                profiles = self._load_profiles(values["profiles_file"])
-                choices = ("''",) + tuple(profiles)
-            values[spec.name] = self._declare(spec, parameter_descriptor(spec, choices))
-        return values, profiles
-
-    @staticmethod
-    def _load_profiles(path: str) -> dict:
-        path = path or str(package_config_dir() / "perturbations.yaml")
-        try:
-            return load_profiles(path)
-        except ConfigurationError as exc:
-            raise ConfigurationError("profiles_file", str(exc)) from None
-
-    def _declare(self, spec: ParamSpec, descriptor: ParameterDescriptor) -> Any:
-        default = list(spec.default) if isinstance(spec.default, list) else spec.default
-        try:
-            param = self.declare_parameter(spec.name, default, descriptor)
-        except InvalidParameterTypeException:
-            given = self._override(spec.name)
-            hint = ""
-            if spec.kind is float and isinstance(given, int) and not isinstance(given, bool):
-                hint = f" (write {given}.0: rcl reads {given} as an integer)"
-            elif spec.kind is str and isinstance(given, bool):
-                hint = " (rcl reads a bare y, n, yes, no, on, off as a boolean: quote it)"
-            raise ConfigurationError(
-                spec.name, f"expected {_TYPE_WORDS[spec.kind]}, got {given!r}{hint}") from None
-        except (InvalidParameterValueException, ParameterException) as exc:
-            given = self._override(spec.name)
-            check_value(spec.name, given)  # raises the table's own message
-            raise ConfigurationError(spec.name, f"{given!r} rejected: {exc}") from None
-        value = param.value
-        return check_value(spec.name, list(value) if spec.kind is list else value)
-
-    def _override(self, name: str) -> Any:
-        override = getattr(self, "_parameter_overrides", {}).get(name)
-        return None if override is None else override.value
 
     # -- run-time parameters -----------------------------------------------------------------
 
@@ -514,15 +433,15 @@ def _status_msg(record: StatusRecord, hardware_id: str) -> DiagnosticStatus:
 
 # -- process ----------------------------------------------------------------------------------
 
-def make_executor(kind: str = DEFAULT_EXECUTOR):
+def make_executor(kind: str = DEFAULT_EXECUTOR, context: Optional[Context] = None):
     """A single-threaded executor: ``single`` (rclpy's SingleThreadedExecutor) or ``events``
     (rclpy.experimental.EventsExecutor)."""
     if kind == "events":
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     if kind == "single":
         from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor()
+        return SingleThreadedExecutor(context=context)
     raise ValueError(f"unknown executor {kind!r}; expected one of {EXECUTORS}")
 
 
@@ -538,6 +457,12 @@ class StopFlag:
             self._previous[sig] = signal.signal(sig, self._handle)
         return self
 
+    def restore(self) -> None:
+        """Put the handlers back that :meth:`install` replaced."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
     def _handle(self, signum: int, _frame: Any) -> None:
         self.signal = signum
 
@@ -545,67 +470,78 @@ class StopFlag:
         return self.signal is not None
 
 
-def pop_executor_option(args: list[str]) -> tuple[str, list[str]]:
-    """Take ``--executor KIND`` (before ``--ros-args``) out of ``args``."""
-    args = list(args)
-    kind = DEFAULT_EXECUTOR
-    end = args.index("--ros-args") if "--ros-args" in args else len(args)
-    for i in range(end):
-        token = args[i]
-        if token == "--executor" and i + 1 < end:
-            kind = args[i + 1]
-            del args[i:i + 2]
-            break
-        if token.startswith("--executor="):
-            kind = token.split("=", 1)[1]
-            del args[i]
-            break
-    return kind, args
+class _OptionParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # exit 2 with one line, from main
+        raise rosconfig.CommandLineError(
+            "command line", f"{message} (ROS arguments go after --ros-args)")
+
+
+def program_options(own: Sequence[str]) -> argparse.Namespace:
+    """The node's own options, from the arguments that are not ROS arguments
+    (:func:`mos_monitor.rosconfig.program_args` without the program name): ``--executor``.
+
+    Raises:
+        CommandLineError: an unknown option or executor.
+    """
+    parser = _OptionParser(prog=NODE_NAME, description="The mos_monitor node. ROS arguments "
+                           "(--ros-args --params-file F -r a:=b -p name:=value) are rcl's.")
+    parser.add_argument("--executor", choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help=f"the executor that spins the node (default {DEFAULT_EXECUTOR})")
+    return parser.parse_args(list(own))
 
 
 def spin_until_stopped(node: Node, stop: StopFlag, executor_kind: str = DEFAULT_EXECUTOR
                        ) -> None:
-    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set."""
-    executor = make_executor(executor_kind)
+    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set (or the
+    node's context is shut down)."""
+    executor = make_executor(executor_kind, node.context)
     executor.add_node(node)
     try:
-        while not stop and rclpy.ok():
+        while not stop and node.context.ok():
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.remove_node(node)
         executor.shutdown()
 
 
+def start(args: Sequence[str]) -> tuple[MonitorNode, argparse.Namespace]:
+    """The node that the command line ``args`` (``args[0]`` the program) configures, in a new
+    context initialised with them, and the node's own options.
+
+    Raises:
+        ConfigurationError: anything wrong with the command line, a params file or a parameter
+            (:func:`mos_monitor.rosconfig.describe` words it); the context is then shut down.
+    """
+    options = program_options(rosconfig.program_args(args)[1:])
+    context = rosconfig.init_context(args)
+    try:
+        return MonitorNode(context=context, params_files=rosconfig.params_files(args)), options
+    except BaseException:
+        rosconfig.shutdown_context(context)
+        raise
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console entry point ``mos_monitor``. Returns the exit code (0, or 2 for a bad
     configuration)."""
     args = list(sys.argv if argv is None else argv)
-    executor_kind, args = pop_executor_option(args)
-    if executor_kind not in EXECUTORS:
-        print(f"{NODE_NAME}: --executor: {executor_kind!r} is not one of {list(EXECUTORS)}",
-              file=sys.stderr)
-        return EXIT_CONFIG
     stop = StopFlag().install()
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - e.g. a params file rcl cannot parse
-        print(f"{NODE_NAME}: cannot start: {str(exc).splitlines()[0] if str(exc) else exc!r}",
-              file=sys.stderr)
-        return EXIT_CONFIG
-    node = None
-    try:
         try:
-            node = MonitorNode(params_files=params_files(args))
+            node, options = start(args)
         except ConfigurationError as exc:
-            print(f"{NODE_NAME}: invalid configuration: parameter {exc.field}: {exc.reason}",
+            print(f"{NODE_NAME}: invalid configuration: {rosconfig.describe(exc)}",
                   file=sys.stderr)
             return EXIT_CONFIG
-        spin_until_stopped(node, stop, executor_kind)
-        return 0
-    finally:
-        if node is not None:
+        context = node.context
+        try:
+            spin_until_stopped(node, stop, options.executor)
+            return 0
+        finally:
             node.destroy_node()
-        rclpy.try_shutdown()
+            rosconfig.shutdown_context(context)
+    finally:
+        stop.restore()
 
 
 if __name__ == "__main__":

@@ -21,8 +21,9 @@ from mos_monitor import diagnostics as diag  # noqa: E402
 from mos_monitor.model import MODELS, ConfigurationError  # noqa: E402
 from mos_monitor.monitor import FAULTS, Monitor  # noqa: E402
 from mos_monitor.node import (  # noqa: E402
-    MonitorNode, params_files, parse_odometry, pop_executor_option,
+    MonitorNode, parse_odometry, program_options,
 )
+from mos_monitor.rosconfig import CommandLineError  # noqa: E402
 from mos_monitor.settings import PARAMETERS, build_settings  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from ros_helpers import trigger, write_params  # noqa: E402
@@ -170,19 +171,34 @@ def test_invalid_start_up_configuration_names_the_parameter(ros_context, profile
     assert info.value.field == field
 
 
-def test_unknown_name_in_params_file(ros_context, tmp_path):
+def test_unknown_names_from_a_params_file_or_overrides(ros_context, tmp_path, profiles_file):
     path = write_params(tmp_path / "p.yaml", {"subjct.height": 1.8})
-    with pytest.raises(ConfigurationError, match="subjct.height: unknown parameter"):
-        MonitorNode(params_files=[str(path)])
+    with pytest.raises(ConfigurationError, match="subjct.height: unknown parameter") as info:
+        MonitorNode(cli_args=["--ros-args", "--params-file", str(path)])
+    assert "did you mean subject.height?" in info.value.reason
+    with pytest.raises(ConfigurationError) as info:
+        make_node(profiles_file, **{"bos.fwd": 0.2})
+    assert info.value.field == "bos.fwd"
 
 
-def test_command_line_helpers():
-    assert params_files(["x", "--ros-args", "--params-file", "a.yaml", "-r", "a:=b", "--",
-                         "--params-file", "no", "--ros-args", "--params-file", "b.yaml"]) == [
-        "a.yaml", "b.yaml"]
-    assert pop_executor_option(["prog", "--executor", "single", "--ros-args", "-r", "a:=b"]) == (
-        "single", ["prog", "--ros-args", "-r", "a:=b"])
-    assert pop_executor_option(["prog", "--ros-args", "--executor", "x"])[0] == "events"
+def test_params_file_for_another_node_name(ros_context, tmp_path):
+    path = write_params(tmp_path / "p.yaml", {"subject.height": 1.8}, node_name="mos_monitr")
+    with pytest.raises(CommandLineError, match="configures nothing for node /mos_monitor") as info:
+        MonitorNode(cli_args=["--ros-args", "--params-file", str(path)])
+    assert "its sections are mos_monitr" in info.value.reason
+    node = MonitorNode(node_name="mos_monitr", cli_args=["--ros-args", "--params-file", str(path)])
+    try:
+        assert node.settings["subject.height"] == 1.8
+    finally:
+        node.destroy_node()
+
+
+def test_own_options():
+    assert program_options(["--executor", "single"]).executor == "single"
+    assert program_options([]).executor == "events"
+    for bad in (["--executor", "x"], ["-p"], ["model:=sh"]):
+        with pytest.raises(CommandLineError, match="ROS arguments go after --ros-args"):
+            program_options(bad)
 
 
 # -- samples ---------------------------------------------------------------------------------

@@ -1,0 +1,411 @@
+"""The configuration as rcl reads it: command line, params files, parameters, topic names.
+
+The node, ``replay`` and ``play`` all go through here, so that one params file and one command
+line mean the same everywhere:
+
+* the ROS arguments are rcl's (:func:`init_context` initialises an rclpy context with them,
+  :func:`program_args` is :func:`rclpy.utilities.remove_ros_args`); nothing here parses
+  ``-r``, ``-p`` or a params file's values;
+* parameter values are what rcl gives the node as overrides, taken by declaring every
+  parameter of the table (:data:`mos_monitor.settings.PARAMETERS`) on the node
+  (:func:`declare_parameters`): ``lab_frame: y`` is a boolean and ``height: 2`` an integer for
+  the node and the replay alike, with one message (:func:`type_error`);
+* topic names are :meth:`rclpy.node.Node.resolve_topic_name` (namespace, ``~``, remaps).
+
+On top of rcl, two things rcl leaves silent are errors (:class:`CommandLineError`, exit 2): a
+params file none of whose sections applies to the node (:func:`check_params_file`; a node
+renamed with ``-r __node:=NAME`` needs a section ``NAME``, ``/NAME`` or a wildcard such as
+``/**``), and a parameter name the table does not know, from a file or from ``-p``.
+
+:func:`read` is the offline use (the replay): a context, a node that is never spun, the values
+and names as plain data, and the context shut down before it returns, so that nothing forked
+afterwards inherits a DDS participant.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import re
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+)
+from rclpy.context import Context
+from rclpy.exceptions import (
+    InvalidParameterTypeException, InvalidParameterValueException, ParameterException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+from .model import ConfigurationError, load_profiles
+from .settings import (
+    NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, ParamValue, build_settings,
+    check_value, package_config_dir,
+)
+
+__all__ = [
+    "CommandLineError", "Configuration", "check_params_file", "declare_parameters", "describe",
+    "file_sections", "init_context", "parameter_descriptor", "params_files", "program_args",
+    "read", "section_matches", "shutdown_context", "split_ros_args", "type_error",
+]
+
+#: Node constructor arguments that decide which overrides rcl gives a node.
+_OVERRIDE_KWARGS = ("namespace", "cli_args", "use_global_arguments", "parameter_overrides")
+_TYPE_WORDS = {bool: "true or false", int: "a whole number", float: "a floating-point number",
+               str: "a string", list: "a list of strings"}
+
+
+class CommandLineError(ConfigurationError):
+    """The command line or a params file is wrong (rather than one parameter's value)."""
+
+
+def describe(exc: ConfigurationError) -> str:
+    """The one-line text of a configuration error, the same for the node and the replay."""
+    if isinstance(exc, CommandLineError):
+        return f"{exc.field}: {exc.reason}"
+    return f"parameter {exc.field}: {exc.reason}"
+
+
+# -- the command line -------------------------------------------------------------------------
+
+def _rcl_error(exc: Exception) -> CommandLineError:
+    """An exception of rcl's argument parser as a CommandLineError, without rcl's source
+    locations."""
+    if type(exc).__name__ == "UnknownROSArgsError":
+        unknown = str(exc)
+        try:
+            unknown = " ".join(ast.literal_eval(unknown))  # rclpy gives the list's repr
+        except (ValueError, SyntaxError, TypeError):
+            pass
+        return CommandLineError("--ros-args", f"unknown ROS argument {unknown} (rcl understands "
+                                "-r, -p, --params-file, --log-level, -e and the log switches)")
+    text = str(exc).strip() or type(exc).__name__
+    text = re.sub(r", at \S+:\d+", "", text)
+    text = text.removeprefix("Failed to parse ROS arguments: ")
+    return CommandLineError("--ros-args", text)
+
+
+def program_args(args: Sequence[str]) -> list[str]:
+    """``args`` (``args[0]`` the program) without the ROS arguments, by rcl
+    (:func:`rclpy.utilities.remove_ros_args`).
+
+    Raises:
+        CommandLineError: rcl cannot parse the ROS arguments (an unknown option, a malformed
+            rule, an unreadable or invalid params file).
+    """
+    try:
+        return list(remove_ros_args(list(args)))
+    except Exception as exc:  # noqa: BLE001 - rclpy raises its own pybind11 exception types
+        raise _rcl_error(exc) from None
+
+
+def split_ros_args(args: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the ``--ros-args ... [--]`` sections of ``args``, markers included; everything else).
+
+    Only where :func:`program_args` cannot be used: outside a section rcl still takes
+    ``name:=value`` for a (deprecated) remap, which is how the replay's own ``-p``/``-r`` values
+    look. The sections themselves are left to rcl.
+    """
+    ros: list[str] = []
+    rest: list[str] = []
+    in_ros = False
+    for token in args:
+        if token == "--ros-args":
+            in_ros = True
+            ros.append(token)
+        elif in_ros:
+            ros.append(token)
+            in_ros = token != "--"
+        else:
+            rest.append(token)
+    return ros, rest
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths in the ``--ros-args`` sections of ``args``.
+
+    Only to check each file (:func:`check_params_file`): rclpy has no call that lists the
+    files rcl read. rcl itself reads them (:func:`init_context`).
+    """
+    ros, _ = split_ros_args(args)
+    return [path for flag, path in zip(ros, ros[1:]) if flag == "--params-file"]
+
+
+def init_context(args: Sequence[str]) -> Context:
+    """A new rclpy context initialised with ``args`` (rcl reads the ROS arguments and the
+    params files). No signal handlers are installed: the caller has its own.
+
+    Raises:
+        CommandLineError: a params file cannot be read, or rcl rejects the arguments.
+    """
+    for path in params_files(args):
+        try:
+            with open(path, "rb"):
+                pass
+        except OSError as exc:
+            raise CommandLineError(f"params file {path}",
+                                   f"cannot read the parameters file: {exc.strerror}") from None
+    context = Context()
+    try:
+        rclpy.init(args=list(args), context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises its own pybind11 exception types
+        raise _rcl_error(exc) from None
+    return context
+
+
+def shutdown_context(context: Context) -> None:
+    """Shut ``context`` down and release it (its DDS participant goes with its last node)."""
+    context.try_shutdown()
+    context.destroy()
+
+
+# -- params files -----------------------------------------------------------------------------
+
+def file_sections(path: str) -> list[str]:
+    """The node names a params file has sections for, as rcl names them: the keys down to each
+    ``ros__parameters``, joined by ``/`` (``lab: {mos_monitor: {ros__parameters: ...}}`` is
+    ``lab/mos_monitor``). Every key is taken as written (rcl reads node names as strings)."""
+    with open(path, encoding="utf-8") as f:
+        data = yaml.load(f, Loader=yaml.BaseLoader)  # noqa: S506 - BaseLoader builds only str/list/dict
+    out: list[str] = []
+
+    def walk(prefix: str, mapping: Mapping) -> None:
+        for key, value in mapping.items():
+            name = f"{prefix.rstrip('/')}/{key.lstrip('/')}" if prefix else key
+            if isinstance(value, Mapping):
+                if "ros__parameters" in value:
+                    out.append(name)
+                else:
+                    walk(name, value)
+
+    if isinstance(data, Mapping):
+        walk("", data)
+    return out
+
+
+def section_matches(section: str, fqn: str) -> bool:
+    """Whether rcl applies a params-file section to the node ``fqn``: rclpy's rule (a leading
+    ``/`` is implied; ``/*`` stands for one name, ``/**`` for any number of them).
+
+    rclpy applies the rule inside its C++ extension and has no call for it; the tests check this
+    function against the overrides rcl gives real nodes.
+    """
+    key = section if section.startswith("/") else "/" + section
+    pattern = "".join(
+        r"(/\w+)*" if part == "/**" else r"(/\w+)" if part == "/*" else re.escape(part)
+        for part in re.split(r"(/\*\*|/\*)", key))
+    return re.fullmatch(pattern, fqn, re.ASCII) is not None
+
+
+def check_params_file(path: str, fqn: str) -> None:
+    """Raise unless some section of the params file ``path`` applies to the node ``fqn``.
+
+    rcl ignores a file meant for another node name silently; here it is an error naming the
+    sections the file has.
+    """
+    try:
+        sections = file_sections(path)
+    except (OSError, yaml.YAMLError) as exc:
+        raise CommandLineError(f"params file {path}", f"cannot read it: {exc}") from None
+    if any(section_matches(s, fqn) for s in sections):
+        return
+    name = fqn.rsplit("/", 1)[-1]
+    has = ", ".join(sections) if sections else "none"
+    raise CommandLineError(
+        f"params file {path}",
+        f"configures nothing for node {fqn}: its sections are {has}. A section applies if it "
+        f"names the node ({name} or {fqn}) or matches it with a wildcard (/**); a node renamed "
+        "with -r __node:=NAME (or moved with -r __ns:=...) needs a section for the new name")
+
+
+# -- parameters -------------------------------------------------------------------------------
+
+def parameter_descriptor(spec: ParamSpec, choices: Optional[Sequence[str]] = None
+                         ) -> ParameterDescriptor:
+    """The ROS descriptor of one :class:`ParamSpec`: type, description (with units), range,
+    read-only flag, and the choices in ``additional_constraints``."""
+    kind = spec.kind
+    ptype = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+             list: ParameterType.PARAMETER_STRING_ARRAY}[kind]
+    desc = ParameterDescriptor(name=spec.name, type=ptype, description=spec.description,
+                               read_only=spec.read_only)
+    if kind is float and spec.minimum is not None and spec.maximum is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif kind is int and spec.minimum is not None and spec.maximum is not None:
+        desc.integer_range = [IntegerRange(
+            from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    options = choices if choices is not None else spec.choices
+    if options is not None:
+        prefix = "each one of" if kind is list else "one of"
+        desc.additional_constraints = f"{prefix}: {', '.join(options)}"
+    elif spec.minimum is not None or spec.maximum is not None:
+        desc.additional_constraints = f"from {spec.minimum} to {spec.maximum}"
+    return desc
+
+
+def type_error(spec: ParamSpec, given: Any = None, known: bool = True) -> str:
+    """Why a value of the wrong type was refused, with the YAML pitfall behind it if it is one.
+    ``given`` is the value as rcl read it (``known`` False: it could not be seen)."""
+    if not known:
+        return f"expected {_TYPE_WORDS[spec.kind]}, got a value of another type"
+    hint = ""
+    if spec.kind is float and isinstance(given, int) and not isinstance(given, bool):
+        hint = f" (write {given}.0: rcl reads {given} as an integer)"
+    elif spec.kind is str and isinstance(given, bool):
+        hint = " (rcl reads a bare y, n, yes, no, on, off as a boolean: quote it)"
+    return f"expected {_TYPE_WORDS[spec.kind]}, got {given!r}{hint}"
+
+
+def _override_values(node: Node, node_name: str, kwargs: Mapping[str, Any]
+                     ) -> Optional[dict[str, Any]]:
+    """Every parameter value rcl has for ``node`` (params files, ``-p``,
+    ``parameter_overrides``) and the ones rclpy declares itself, read from a short-lived twin
+    (same context, name and arguments) that declares them all. None if rclpy cannot declare one
+    (an empty list has no type)."""
+    try:
+        probe = Node(node_name, context=node.context, enable_rosout=False,
+                     start_parameter_services=False,
+                     automatically_declare_parameters_from_overrides=True,
+                     **{k: kwargs[k] for k in _OVERRIDE_KWARGS if k in kwargs})
+    except ValueError:  # "Cannot declare a statically typed parameter ... PARAMETER_NOT_SET"
+        return None
+    try:
+        if probe.get_fully_qualified_name() != node.get_fully_qualified_name():
+            raise RuntimeError(f"the probe of {node.get_fully_qualified_name()} is "
+                               f"{probe.get_fully_qualified_name()}: not created alike")
+        return {name: probe.get_parameter(name).value
+                for name in probe.list_parameters([], 0).names}
+    finally:
+        probe.destroy_node()
+
+
+def _load_profiles(path: str) -> dict:
+    path = path or str(package_config_dir() / "perturbations.yaml")
+    try:
+        return load_profiles(path)
+    except ConfigurationError as exc:
+        raise ConfigurationError("profiles_file", str(exc)) from None
+
+
+def _declare(node: Node, spec: ParamSpec, descriptor: ParameterDescriptor,
+             given: Optional[Mapping[str, Any]]) -> ParamValue:
+    default = list(spec.default) if isinstance(spec.default, list) else spec.default
+    known = given is not None and spec.name in given
+    value = given.get(spec.name) if known else None
+    try:
+        param = node.declare_parameter(spec.name, default, descriptor)
+    except InvalidParameterTypeException:
+        raise ConfigurationError(spec.name, type_error(spec, value, known)) from None
+    except (InvalidParameterValueException, ParameterException) as exc:
+        if known:
+            check_value(spec.name, value)  # raises the table's own message
+        raise ConfigurationError(spec.name, f"rejected: {exc}") from None
+    if param.type_ == Parameter.Type.NOT_SET:
+        return check_value(spec.name, [])  # rcl reads [] as a value without a type
+    return check_value(spec.name, list(param.value) if spec.kind is list else param.value)
+
+
+def declare_parameters(node: Node, node_name: str = NODE_NAME,
+                       node_kwargs: Mapping[str, Any] | None = None,
+                       params_files: Sequence[str] = ()) -> tuple[dict[str, ParamValue], dict]:
+    """Declare every parameter of the table on ``node``, with its descriptor; the values are
+    rcl's overrides for the node, else the defaults.
+
+    Args:
+        node: a node just created (nothing declared but rclpy's own parameters).
+        node_name: the name ``node`` was created with (before remapping).
+        node_kwargs: the :class:`~rclpy.node.Node` arguments it was created with that decide
+            its overrides (``namespace``, ``cli_args``, ``use_global_arguments``,
+            ``parameter_overrides``).
+        params_files: the params files of the command line, each of which must configure the
+            node (:func:`check_params_file`).
+
+    Returns:
+        (every parameter value by name, the perturbation profiles of ``profiles_file``).
+
+    Raises:
+        ConfigurationError: a value of the wrong type, out of range or not a choice, naming
+            the parameter; CommandLineError: a params file with no section for the node.
+    """
+    kwargs = dict(node_kwargs or {})
+    fqn = node.get_fully_qualified_name()
+    for path in params_files:
+        check_params_file(path, fqn)
+    own = set(node.list_parameters([], 0).names)  # rclpy's: use_sim_time, ...
+    given = _override_values(node, node_name, kwargs)
+    if given is not None:
+        unknown = sorted(name for name in given if name not in SPECS and name not in own)
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], SPECS, n=1)
+            raise ConfigurationError(
+                unknown[0], f"unknown parameter for node {fqn} (from a params file or -p)"
+                + (f"; did you mean {close[0]}?" if close else "")
+                + f"; known: {', '.join(SPECS)}")
+    values: dict[str, ParamValue] = {}
+    profiles: dict = {}
+    for spec in PARAMETERS:
+        choices = None
+        if spec.name == "profile":
+            profiles = _load_profiles(str(values["profiles_file"]))
+            choices = ("''",) + tuple(profiles)
+        values[spec.name] = _declare(node, spec, parameter_descriptor(spec, choices), given)
+    if given is None:
+        raise CommandLineError(
+            "--ros-args", f"a parameter that node {fqn} does not have is set to an empty list "
+            "([]), which rclpy cannot declare, so it cannot be checked; remove it")
+    return values, profiles
+
+
+# -- offline: the replay ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Configuration:
+    """What a command line configures, as plain data (picklable, no ROS object).
+
+    Attributes:
+        node: the node's fully qualified name after remapping, e.g. ``/mos_monitor``.
+        values: every parameter of the table, by name.
+        topics: each name asked for → the name rcl resolves it to.
+    """
+
+    node: str
+    values: Mapping[str, ParamValue]
+    topics: Mapping[str, str]
+
+
+def read(args: Sequence[str],
+         topic_names: Callable[[MonitorSettings], Iterable[str]] = lambda settings: ()
+         ) -> Configuration:
+    """The configuration ``args`` (``args[0]`` the program) gives node ``mos_monitor``, read
+    exactly as the live node reads it, on a node that is never spun.
+
+    ``topic_names(settings)`` lists the names to resolve. The context is shut down before this
+    returns.
+
+    Raises:
+        ConfigurationError: as :func:`declare_parameters`, and from
+            :func:`~mos_monitor.settings.build_settings`.
+    """
+    context = init_context(args)
+    try:
+        node = Node(NODE_NAME, context=context, enable_rosout=False,
+                    start_parameter_services=False)
+        try:
+            values, profiles = declare_parameters(node, NODE_NAME, {}, params_files(args))
+            settings = build_settings(values, profiles=profiles)
+            topics = {name: node.resolve_topic_name(name) for name in topic_names(settings)}
+            return Configuration(node.get_fully_qualified_name(), values, topics)
+        finally:
+            node.destroy_node()
+    finally:
+        shutdown_context(context)
