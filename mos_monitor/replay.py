@@ -52,7 +52,7 @@ import zlib
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
@@ -60,8 +60,8 @@ from . import cdr
 from .bagread import BagError, discover_bags, open_bag
 from .model import MODELS, ConfigurationError
 from .monitor import AXIS_DIRECTIONS, FAULTS, Monitor
-from .rosargs import RosArgs, RosArgsError, parse_ros_args
-from .settings import NODE_NAME, MonitorSettings, build_settings, load_params_file, package_config_dir
+from .rosconfig import describe, params_files, read, split_ros_args
+from .settings import MonitorSettings, build_settings, package_config_dir
 from .summary import TrialResult, TrialTracker, format_table, write_csv
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_OUTPUT = 0, 1, 2, 3, 4, 5
@@ -71,6 +71,9 @@ EXIT_INTERRUPTED = 130
 BOS_FRAME = "bos"
 #: Ground-truth step onsets written by the simulator (std_msgs/Header, stamp = foot-off).
 SIM_STEP_TOPIC = "/sim/step"
+#: The input topics by role, as the node names them (resolved by rcl: remaps, namespace).
+INPUT_TOPICS = {"com": "com", "platform": "platform", "trial_start": "trial_start",
+                "bos_markers": "bos_markers", "sim step": SIM_STEP_TOPIC}
 #: Input types per role.
 ODOMETRY = "nav_msgs/msg/Odometry"
 HEADER = "std_msgs/msg/Header"
@@ -232,13 +235,10 @@ class OutMsg:
                 "point": POINT, "polygon": POLYGON}[self.kind]
 
 
-def output_messages(settings: MonitorSettings, layout: Layout, ros: RosArgs) -> list[OutMsg]:
-    """The node's publications for one sample, in the node's order (DESIGN §2, node.py)."""
-    node = NODE_NAME
-
-    def topic(name: str) -> str:
-        return ros.resolve_topic(name, node)
-
+def output_messages(settings: MonitorSettings, layout: Layout,
+                    topic: Callable[[str], str]) -> list[OutMsg]:
+    """The node's publications for one sample, in the node's order (DESIGN §2, node.py);
+    ``topic`` resolves a name as the node writes it (``~/margin/min``) to the topic."""
     axes = layout.axes
     out: list[OutMsg] = []
 
@@ -733,7 +733,7 @@ class Job:
     stem: str
     out_dir: str
     overrides: dict
-    ros: RosArgs
+    topics: dict       # name as the node writes it -> resolved topic (rosconfig.read)
     profile: Optional[str]
     force: bool
     copy_inputs: bool
@@ -864,16 +864,10 @@ def replay_bag(job: Job) -> BagResult:
 def _replay(job: Job, result: BagResult) -> None:
     overrides = dict(job.overrides)
     settings = build_settings(overrides)
-    ros = job.ros
-    node = NODE_NAME
     com_type = POINT if settings["com.msg_type"] == "point" else ODOMETRY
-    topics = {
-        "com": ros.resolve_topic("com", node),
-        "platform": ros.resolve_topic("platform", node),
-        "trial_start": ros.resolve_topic("trial_start", node),
-        "bos_markers": ros.resolve_topic("bos_markers", node),
-    }
-    step_topic = ros.resolve_topic(SIM_STEP_TOPIC, node)
+    topics = {role: job.topics[name] for role, name in INPUT_TOPICS.items()
+              if name != SIM_STEP_TOPIC}
+    step_topic = job.topics[SIM_STEP_TOPIC]
     onset_platform = settings["onset.source"] == "platform"
     out_dir = Path(job.out_dir)
     paths = output_paths(out_dir, job.stem, job.figure)
@@ -896,7 +890,8 @@ def _replay(job: Job, result: BagResult) -> None:
                 "detect the onset from the platform: --profile NAME -p onset.source:=platform")
         if not report.complete:
             result.lines.append(f"{job.bag}: the input is damaged; salvaging:")
-        messages = output_messages(settings, layout_for(settings, job.csv_detail), ros)
+        messages = output_messages(settings, layout_for(settings, job.csv_detail),
+                                   job.topics.__getitem__)
         copy_topics = {}
         if job.copy_inputs:
             from .bagwrite import typestore
@@ -1257,40 +1252,52 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, RosArgs]:
-    try:
-        ros, rest = parse_ros_args(list(argv))
-    except RosArgsError as exc:
-        raise UsageError(str(exc)) from None
+def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
+    """The replay's own options, and the command line for rcl (``args[0]`` the program).
+
+    rcl gets the ``--ros-args`` sections as given, and the replay's own options as sections of
+    their own, placed so that they win as documented: ``-r`` first (rcl takes the first
+    matching remap), ``--params-file`` and ``-p`` last (later files win, and a ``-p`` beats every
+    file and earlier ``-p``). Without any params file, the package's
+    ``config/mos_monitor.yaml``.
+    """
+    ros, rest = split_ros_args(list(argv))
     args = build_parser().parse_args(rest)
-    own = RosArgs()
-    try:
-        for text in args.remap:
-            own.add_remap(text, "-r")
-        for text in args.param:
-            own.add_param(text, "-p")
-    except RosArgsError as exc:
-        raise UsageError(str(exc)) from None
-    own.params_files = list(args.params_file)
-    # the --ros-args sections come first, the replay's own options override them
-    ros.merge(own)
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
-    return args, ros
+    rcl_args = [_PROG]
+    if args.remap:
+        rcl_args += ["--ros-args", *(t for r in args.remap for t in ("-r", r)), "--"]
+    rcl_args += ros
+    if ros and ros[-1] != "--":
+        rcl_args.append("--")
+    last = [t for f in args.params_file for t in ("--params-file", f)]
+    if not args.params_file and not params_files(ros):
+        last = ["--params-file", str(package_config_dir() / "mos_monitor.yaml")]
+    last += [t for p in args.param for t in ("-p", p)]
+    if last:
+        rcl_args += ["--ros-args", *last]
+    return args, rcl_args
 
 
-def configuration(args: argparse.Namespace, ros: RosArgs) -> tuple[dict, MonitorSettings]:
-    """Parameter values (files, then -p, then --profile) and the validated settings."""
-    node = ros.node_name or NODE_NAME
-    files = ros.params_files or [str(package_config_dir() / "mos_monitor.yaml")]
-    values: dict[str, Any] = {}
-    for path in files:
-        values.update(load_params_file(path, node))
-    values.update(ros.parameters_for(node))
-    values.pop("use_sim_time", None)
+def configuration(args: argparse.Namespace, rcl_args: Sequence[str]) -> tuple[dict, dict]:
+    """Parameter values (rcl's, then ``--profile``) and the resolved topic names, as plain data.
+
+    Read exactly as the node reads them (:func:`mos_monitor.rosconfig.read`); the ROS context
+    is shut down when this returns, before any ``--jobs`` worker or child is forked.
+    """
+    def topic_names(settings: MonitorSettings) -> list[str]:
+        names = list(INPUT_TOPICS.values())
+        output_messages(settings, layout_for(settings, args.csv_detail),
+                        lambda name: names.append(name) or name)
+        return names
+
+    config = read(rcl_args, topic_names)
+    values = dict(config.values)
     if args.profile is not None:
         values["profile"] = args.profile
-    return values, build_settings(values)
+    build_settings(values)  # --profile must name a profile
+    return values, dict(config.topics)
 
 
 def _inside(path: Path, directory: Path) -> bool:
@@ -1326,8 +1333,8 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
         print(f"{_PROG}: {text}", file=stderr)
 
     try:
-        args, ros = parse_args(argv)
-        overrides, settings = configuration(args, ros)
+        args, rcl_args = parse_args(argv)
+        overrides, topics = configuration(args, rcl_args)
     except UsageError as exc:
         err(f"error: {exc}")
         err("usage: replay BAG [BAG ...] [-o DIR] [--params-file F] [-r NAME:=TOPIC] "
@@ -1335,7 +1342,7 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
             "[--no-figure]  (replay --help)")
         return EXIT_USAGE
     except ConfigurationError as exc:
-        err(f"invalid configuration: {exc.field}: {exc.reason}")
+        err(f"invalid configuration: {describe(exc)}")
         return EXIT_USAGE
     out_dir = Path(args.out)
     try:
@@ -1367,7 +1374,7 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
         if existing:
             err("outputs exist already (use --force to replace them): " + ", ".join(existing))
             return EXIT_OUTPUT
-    jobs = [Job(str(b), s, str(out_dir), overrides, ros, args.profile, args.force,
+    jobs = [Job(str(b), s, str(out_dir), overrides, topics, args.profile, args.force,
                 args.copy_inputs, figure, args.all_figures, args.csv_detail)
             for b, s in zip(bags, stems)]
     results: list[BagResult] = []

@@ -1,10 +1,10 @@
 """The parameters of mos_monitor: one table for the live node and the replay tool.
 
-:data:`PARAMETERS` lists every parameter with its type, default, unit and range. The live node
-declares each one with a ``ParameterDescriptor`` built from this table; the replay tool reads
-the same ``--params-file`` YAML through :func:`load_params_file` and validates it with the same
-code. :func:`build_settings` turns a complete set of values into a :class:`MonitorSettings`,
-raising :class:`~mos_monitor.model.ConfigurationError` naming the parameter that is wrong.
+:data:`PARAMETERS` lists every parameter with its type, default, unit and range. The node and
+the replay declare each one from this table on a ROS node and take the values rcl gives it
+(:mod:`mos_monitor.rosconfig`), so that both read a params file alike. :func:`build_settings`
+turns a complete set of values into a :class:`MonitorSettings`, raising
+:class:`~mos_monitor.model.ConfigurationError` naming the parameter that is wrong.
 
 No ROS import here: the table is plain data.
 """
@@ -15,8 +15,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
-
-import yaml
 
 from .model import (
     AXES, MODELS, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles,
@@ -196,46 +194,6 @@ def check_value(name: str, value: Any) -> ParamValue:
     if len(set(items)) != len(items):
         raise ConfigurationError(name, f"lists an axis twice: {items}")
     return items
-
-
-def _flatten(prefix: str, data: Mapping[str, Any], out: dict[str, Any]) -> None:
-    for key, value in data.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            _flatten(f"{name}.", value, out)
-        else:
-            out[name] = value
-
-
-def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read a ROS 2 ``--params-file`` YAML and return the flat parameters for ``node_name``.
-
-    Sections ``/**``, ``<node_name>`` and ``/<node_name>`` apply, later ones winning, as in
-    rcl. Nested mappings become dotted names (``subject: {height: 1.8}`` → ``subject.height``).
-    ``use_sim_time`` is returned too. Unknown names raise.
-    """
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigurationError(str(path), f"cannot read the parameters file: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigurationError(str(path), f"not valid YAML: {exc}") from None
-    if not isinstance(data, Mapping):
-        raise ConfigurationError(str(path), "expected '<node>: {ros__parameters: {...}}'")
-    values: dict[str, Any] = {}
-    for section in ("/**", node_name, f"/{node_name}"):
-        body = data.get(section)
-        if body is None:
-            continue
-        if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
-            raise ConfigurationError(f"{path.name}: {section}", "expected a 'ros__parameters' mapping")
-        _flatten("", body["ros__parameters"], values)
-    for name in values:
-        if name != "use_sim_time" and name not in SPECS:
-            raise ConfigurationError(f"{path.name}: {name}",
-                                     f"unknown parameter; known: {', '.join(SPECS)}")
-    return values
 
 
 def package_config_dir() -> Path:

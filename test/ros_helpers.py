@@ -7,6 +7,7 @@
 * :class:`TestRos` is a test-side node spun manually with a SingleThreadedExecutor
   (``spin_until``), with publishers and collecting subscriptions.
 * Message builders (:func:`odometry`, :func:`trigger`) and :func:`parse_diagnostics`.
+* :func:`params_file_values`: what the node reads from a params file (rcl reads it).
 
 Robustness on a loaded 2-core machine: wait for discovery in both directions before publishing,
 generous timeouts, and never rely on DDS ordering across topics (publish the platform sample,
@@ -15,6 +16,7 @@ give it a few ms, then the CoM sample of the same stamp).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -66,6 +68,19 @@ def write_params(path: Path, flat: Mapping[str, Any], node_name: str = "mos_moni
     quoted: rcl reads a bare ``y`` as a boolean."""
     path.write_text(json.dumps({node_name: {"ros__parameters": nest(flat)}}, indent=1))
     return path
+
+
+@functools.lru_cache(maxsize=None)
+def _params_file_values(path: str) -> tuple:
+    from mos_monitor import rosconfig
+    return tuple(rosconfig.read(["test", "--ros-args", "--params-file", path]).values.items())
+
+
+def params_file_values(path: Path | str) -> dict[str, Any]:
+    """Every parameter value node ``mos_monitor`` gets from the params file ``path``, read by
+    rcl as the node and the replay read it (:func:`mos_monitor.rosconfig.read`)."""
+    return {k: (list(v) if isinstance(v, list) else v)
+            for k, v in _params_file_values(str(path))}
 
 
 class NodeProcess:

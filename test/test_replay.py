@@ -16,13 +16,14 @@ from rosbags.highlevel import AnyReader
 from mos_monitor import replay
 from mos_monitor.model import MODELS
 from mos_monitor.monitor import AXIS_DIRECTIONS, Monitor
-from mos_monitor.settings import build_settings, load_params_file
+from mos_monitor.settings import build_settings
 
+from ros_helpers import params_file_values
 from test_replay_bags import REPO, TS, sha256, write_trial_bag
 
 CONFIG = REPO / "config" / "mos_monitor.yaml"
 #: the axes the shipped configuration enables, and their margin directions
-ENABLED = build_settings(load_params_file(CONFIG)).axes
+ENABLED = build_settings(params_file_values(CONFIG)).axes
 DIRECTIONS = [d for a in ENABLED for d in AXIS_DIRECTIONS[a]]
 MANDATED = ["stamp_ns", "t_trial_s"] + [
     f"{m}_{c}" for m in MODELS
@@ -48,7 +49,7 @@ def bits(x: float) -> bytes:
 def reference_samples(bag: Path, overrides: dict | None = None, com="/com", platform="/platform",
                       trigger="/trial_start"):
     """Monitor fed from rosbags' own reader and deserializer (independent of bagread/cdr)."""
-    values = load_params_file(CONFIG)
+    values = params_file_values(CONFIG)
     values.update(overrides or {})
     monitor = Monitor(build_settings(values))
     out = []
@@ -185,11 +186,12 @@ def test_output_bag_topics_and_values(bags, replayed):
 
 
 def test_fast_packer_is_used_and_equals_the_slow_path(bags, tmp_path):
-    settings_overrides = load_params_file(CONFIG)
+    args, rcl_args = replay.parse_args([str(bags["large"])])
+    values, topics = replay.configuration(args, rcl_args)
     results = {}
     for fast in (True, False):
-        job = replay.Job(str(bags["large"]), "x", str(tmp_path / str(fast)), settings_overrides,
-                         replay.RosArgs(), None, False, False, False, False, fast_writer=fast)
+        job = replay.Job(str(bags["large"]), "x", str(tmp_path / str(fast)), values, topics,
+                         None, False, False, False, False, fast_writer=fast)
         res = replay.replay_bag(job)
         assert res.code == 0, res.lines
         assert any("fast packer" in line for line in res.lines) is (not fast)
@@ -250,10 +252,16 @@ def test_ros_args_remap_and_params(tmp_path):
 
 
 def test_output_topic_remap_and_namespace(bags, tmp_path):
-    code, text = run(bags["large"], "-o", tmp_path, "--no-figure", "--ros-args", "-r",
-                     "__ns:=/lab", "-r", "~/margin/min:=/primary_min", "-r", "com:=/com",
-                     "-r", "platform:=/platform", "-r", "trial_start:=/trial_start",
-                     "-r", "/sim/step:=/sim/step")
+    args = [bags["large"], "-o", tmp_path, "--no-figure", "--ros-args", "-r", "__ns:=/lab",
+            "-r", "~/margin/min:=/primary_min", "-r", "com:=/com", "-r", "platform:=/platform",
+            "-r", "trial_start:=/trial_start", "-r", "/sim/step:=/sim/step"]
+    # the shipped file's section is mos_monitor, i.e. /mos_monitor: rcl does not apply it to
+    # /lab/mos_monitor, and neither does the replay (it says so)
+    code, text = run(*args)
+    assert code == replay.EXIT_USAGE and "configures nothing for node /lab/mos_monitor" in text
+    lab = tmp_path / "lab.yaml"
+    lab.write_text(CONFIG.read_text().replace("\nmos_monitor:\n", "\n/lab/mos_monitor:\n"))
+    code, text = run(*args, "--params-file", lab)
     assert code == 0, text
     topics = set(output_bag(tmp_path / "large_backward_mos"))
     assert "/primary_min" in topics and "/lab/mos_monitor/margin/forward" in topics
@@ -323,8 +331,11 @@ def test_profile_override_and_platform_onset(tmp_path):
     (["-p", "model:=fancy"], "model"),
     (["-p", "subject.mass:=-3.0"], "subject.mass"),
     (["--jobs", "0"], "--jobs"),
-    (["--ros-args", "-x"], "unknown ROS argument"),
+    (["--ros-args", "-x"], "unknown ROS argument -x"),
     (["--params-file", "/nonexistent.yaml"], "cannot read"),
+    (["--ros-args", "--params-file", "/nonexistent.yaml"], "cannot read"),
+    (["-p", "subjct.mass:=80.0"], "parameter subjct.mass: unknown parameter"),
+    (["-p", "lab_frame:=y"], "parameter lab_frame: expected a string, got True"),
 ])
 def test_usage_errors(bags, tmp_path, args, match):
     code, text = run(bags["large"], "-o", tmp_path, *args)

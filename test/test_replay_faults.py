@@ -15,8 +15,9 @@ from mcap.reader import NonSeekingReader
 
 from mos_monitor import cdr, replay
 from mos_monitor.monitor import Monitor
-from mos_monitor.settings import build_settings, load_params_file
+from mos_monitor.settings import build_settings
 
+from ros_helpers import params_file_values
 from test_replay_bags import REPO, mcap_file, sha256, write_trial_bag
 
 
@@ -49,7 +50,7 @@ def salvaged_reference(path: Path) -> list[tuple[int, str]]:
         except Exception:
             pass
     msgs.sort(key=lambda x: x[0])
-    monitor = Monitor(build_settings(load_params_file(REPO / "config" / "mos_monitor.yaml")))
+    monitor = Monitor(build_settings(params_file_values(REPO / "config" / "mos_monitor.yaml")))
     out = []
     for _, topic, raw in msgs:
         if topic == "/trial_start":

@@ -23,8 +23,7 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 
 from mos_monitor import replay  # noqa: E402
 from mos_monitor.bagread import open_bag  # noqa: E402
-from mos_monitor.settings import load_params_file  # noqa: E402
-
+from ros_helpers import params_file_values  # noqa: E402
 from test_replay_bags import REPO, TS, write_trial_bag  # noqa: E402
 
 node_module = pytest.importorskip("mos_monitor.node")
@@ -112,7 +111,7 @@ def same(a, b) -> bool:
 ])
 def test_node_callbacks_equal_replay(tmp_path, profile, extra):
     bag = write_trial_bag(tmp_path / profile, profile, trials=2, trial_s=5.0, step_at=2.4)
-    overrides = load_params_file(REPO / "config" / "mos_monitor.yaml")
+    overrides = params_file_values(REPO / "config" / "mos_monitor.yaml")
     overrides.update(extra)
     overrides["profiles_file"] = str(REPO / "config" / "perturbations.yaml")
     args = [str(bag), "-o", str(tmp_path / "out"), "--no-figure"]

@@ -28,9 +28,9 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from std_msgs.msg import Float64, Header  # noqa: E402
 
 from mos_monitor.monitor import Monitor  # noqa: E402
-from mos_monitor.settings import build_settings, load_params_file  # noqa: E402
+from mos_monitor.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, trigger,
+    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, params_file_values, trigger,
 )
 
 S = 1_000_000_000
@@ -85,7 +85,7 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
         ros.wait_matched([com, platform, start], [margin])
 
         # the same computation here, configured from the installed params file
-        twin = Monitor(build_settings(load_params_file(params)))
+        twin = Monitor(build_settings(params_file_values(params)))
         t0 = 200 * S
 
         def sample(stamp: int) -> float:

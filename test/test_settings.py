@@ -1,23 +1,12 @@
-"""The parameter table and the configuration checks shared by node and replay."""
+"""The parameter table and the configuration checks shared by node and replay (no ROS:
+reading params files and the command line is test_rosconfig.py's)."""
 
 from __future__ import annotations
 
 import pytest
 
 from mos_monitor.model import ConfigurationError
-from mos_monitor.settings import (
-    PARAMETERS, SPECS, build_settings, check_value, default_values, load_params_file,
-)
-
-
-def test_shipped_params_file_lists_every_parameter_and_builds(repo):
-    values = load_params_file(repo / "config" / "mos_monitor.yaml")
-    assert set(values) == set(SPECS), "config/mos_monitor.yaml should show every parameter"
-    s = build_settings(values)
-    assert s.axes == ("sagittal", "frontal")
-    assert s.bounds["sagittal"].upper == 0.20 and s.bounds["sagittal"].lower == -0.06
-    assert s.subject.height == 1.75 and s.subject.total_mass == 70.0
-    assert "large_backward" in s.profiles
+from mos_monitor.settings import PARAMETERS, build_settings, check_value, default_values
 
 
 def test_every_parameter_has_a_description_and_a_consistent_default():
@@ -71,22 +60,6 @@ def test_profiles_file_errors_name_the_file(tmp_path):
     with pytest.raises(ConfigurationError) as err:
         build_settings({"profiles_file": str(tmp_path / "missing.yaml")})
     assert "cannot read" in err.value.reason
-
-
-def test_params_file_sections_nesting_and_unknown_names(tmp_path):
-    f = tmp_path / "params.yaml"
-    f.write_text(
-        "/**:\n  ros__parameters:\n    use_sim_time: true\n    subject: {height: 1.6}\n"
-        "mos_monitor:\n  ros__parameters:\n    subject:\n      height: 1.8\n      mass: 60.0\n")
-    values = load_params_file(f)
-    assert values == {"use_sim_time": True, "subject.height": 1.8, "subject.mass": 60.0}
-    f.write_text("mos_monitor:\n  ros__parameters:\n    subjekt: {height: 1.8}\n")
-    with pytest.raises(ConfigurationError) as err:
-        load_params_file(f)
-    assert err.value.field == "params.yaml: subjekt.height"
-    f.write_text("mos_monitor: [1, 2]\n")
-    with pytest.raises(ConfigurationError):
-        load_params_file(f)
 
 
 def test_optional_anthropometrics_default_to_winter_and_accept_measurements():
