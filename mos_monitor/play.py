@@ -12,7 +12,9 @@ original ones) at their log times, scaled by ``--rate``. ``--clock`` also publis
 ``use_sim_time:=true``; with ``--loop`` the clock then jumps back at every repetition, which
 the node treats as a new session (it resets its filters and trial state).
 
-Topic remaps use the ROS syntax after ``--ros-args`` and are applied by rcl itself.
+The ROS arguments (``--ros-args ... [--]``, e.g. topic remaps) are rcl's: the context is
+initialised with them and the own options are what :func:`rclpy.utilities.remove_ros_args`
+leaves (:mod:`mos_monitor.rosconfig`).
 Exit codes: 0 done (or stopped with Ctrl-C / SIGTERM), 2 usage error, 3 the bag was damaged
 and only what could be salvaged was played, 4 the bag or a topic cannot be used.
 """
@@ -27,7 +29,9 @@ import sys
 import time
 from typing import Optional
 
+from . import rosconfig
 from .bagread import BagError, open_bag
+from .model import ConfigurationError
 
 EXIT_OK, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE = 0, 2, 3, 4
 
@@ -83,9 +87,12 @@ class _Stop:
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of ``play``; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_start = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    own, ros_args = argv[:ros_start], argv[ros_start:]
+    args_for_rcl = ["play", *(sys.argv[1:] if argv is None else argv)]
+    try:
+        own = rosconfig.program_args(args_for_rcl)[1:]
+    except ConfigurationError as exc:
+        print(f"play: {rosconfig.describe(exc)}", file=sys.stderr)
+        return EXIT_USAGE
     args = _parser().parse_args(own)
     if not (math.isfinite(args.rate) and args.rate > 0.0):
         print("play: --rate must be a finite number > 0", file=sys.stderr)
@@ -117,19 +124,22 @@ def main(argv: Optional[list[str]] = None) -> int:
                 print(f"play: cannot publish {topic}: message type {msgtype!r} is not installed; "
                       "leave the topic out with --topics", file=sys.stderr)
                 return EXIT_UNUSABLE
-        return _play(args, ros_args, bag, topics, classes)
+        return _play(args, args_for_rcl, bag, topics, classes)
 
 
-def _play(args, ros_args: list[str], bag, topics: list[str], classes: dict) -> int:
-    import rclpy
+def _play(args, args_for_rcl: list[str], bag, topics: list[str], classes: dict) -> int:
+    from rclpy.node import Node
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=["play", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        context = rosconfig.init_context(args_for_rcl)
+    except ConfigurationError as exc:
+        print(f"play: {rosconfig.describe(exc)}", file=sys.stderr)
+        return EXIT_USAGE
     stop = _Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    node = rclpy.create_node("mos_play")
+    node = Node("mos_play", context=context)
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     try:
         qos = QoSProfile(
@@ -188,7 +198,7 @@ def _play(args, ros_args: list[str], bag, topics: list[str], classes: dict) -> i
         return EXIT_OK
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        rosconfig.shutdown_context(context)
 
 
 if __name__ == "__main__":
