@@ -1253,31 +1253,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
-    """The replay's own options, and the command line for rcl (``args[0]`` the program).
-
-    rcl gets the ``--ros-args`` sections as given, and the replay's own options as sections of
-    their own, placed so that they win as documented: ``-r`` first (rcl takes the first
-    matching remap), ``--params-file`` and ``-p`` last (later files win, and a ``-p`` beats every
-    file and earlier ``-p``). Without any params file, the package's
-    ``config/mos_monitor.yaml``.
-    """
+    """The replay's own options, and the command line for rcl: ``args[0]`` the program, then
+    the ``--ros-args`` sections as given (so that they mean what they mean to the node); when
+    no params file is given at all, the package's ``config/mos_monitor.yaml`` first."""
     ros, rest = split_ros_args(list(argv))
     args = build_parser().parse_args(rest)
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
     rcl_args = [_PROG]
-    if args.remap:
-        rcl_args += ["--ros-args", *(t for r in args.remap for t in ("-r", r)), "--"]
-    rcl_args += ros
-    if ros and ros[-1] != "--":
-        rcl_args.append("--")
-    last = [t for f in args.params_file for t in ("--params-file", f)]
     if not args.params_file and not params_files(ros):
-        last = ["--params-file", str(package_config_dir() / "mos_monitor.yaml")]
-    last += [t for p in args.param for t in ("-p", p)]
-    if last:
-        rcl_args += ["--ros-args", *last]
-    return args, rcl_args
+        rcl_args += ["--ros-args", "--params-file",
+                     str(package_config_dir() / "mos_monitor.yaml"), "--"]
+    return args, rcl_args + ros
+
+
+def own_ros_args(args: argparse.Namespace) -> list[str]:
+    """The replay's own ``-r``, ``--params-file`` and ``-p``, as the node's own ROS arguments
+    (``cli_args``): rcl applies a node's own arguments over the process's, so they override
+    the ``--ros-args`` sections; among them, files in order and then ``-p``."""
+    own = [t for r in args.remap for t in ("-r", r)]
+    own += [t for f in args.params_file for t in ("--params-file", f)]
+    own += [t for p in args.param for t in ("-p", p)]
+    return ["--ros-args", *own] if own else []
 
 
 def configuration(args: argparse.Namespace, rcl_args: Sequence[str]) -> tuple[dict, dict]:
@@ -1292,7 +1289,7 @@ def configuration(args: argparse.Namespace, rcl_args: Sequence[str]) -> tuple[di
                         lambda name: names.append(name) or name)
         return names
 
-    config = read(rcl_args, topic_names)
+    config = read(rcl_args, topic_names, own_ros_args(args))
     values = dict(config.values)
     if args.profile is not None:
         values["profile"] = args.profile

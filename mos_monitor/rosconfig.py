@@ -84,12 +84,12 @@ def _rcl_error(exc: Exception) -> CommandLineError:
             unknown = " ".join(ast.literal_eval(unknown))  # rclpy gives the list's repr
         except (ValueError, SyntaxError, TypeError):
             pass
-        return CommandLineError("--ros-args", f"unknown ROS argument {unknown} (rcl understands "
+        return CommandLineError("command line", f"unknown ROS argument {unknown} (rcl understands "
                                 "-r, -p, --params-file, --log-level, -e and the log switches)")
     text = str(exc).strip() or type(exc).__name__
     text = re.sub(r", at \S+:\d+", "", text)
     text = text.removeprefix("Failed to parse ROS arguments: ")
-    return CommandLineError("--ros-args", text)
+    return CommandLineError("command line", text)
 
 
 def program_args(args: Sequence[str]) -> list[str]:
@@ -138,6 +138,15 @@ def params_files(args: Sequence[str]) -> list[str]:
     return [path for flag, path in zip(ros, ros[1:]) if flag == "--params-file"]
 
 
+def _check_readable(path: str) -> None:
+    try:
+        with open(path, "rb"):
+            pass
+    except OSError as exc:
+        raise CommandLineError(f"params file {path}",
+                               f"cannot read the parameters file: {exc.strerror}") from None
+
+
 def init_context(args: Sequence[str]) -> Context:
     """A new rclpy context initialised with ``args`` (rcl reads the ROS arguments and the
     params files). No signal handlers are installed: the caller has its own.
@@ -146,12 +155,7 @@ def init_context(args: Sequence[str]) -> Context:
         CommandLineError: a params file cannot be read, or rcl rejects the arguments.
     """
     for path in params_files(args):
-        try:
-            with open(path, "rb"):
-                pass
-        except OSError as exc:
-            raise CommandLineError(f"params file {path}",
-                                   f"cannot read the parameters file: {exc.strerror}") from None
+        _check_readable(path)
     context = Context()
     try:
         rclpy.init(args=list(args), context=context,
@@ -361,7 +365,7 @@ def declare_parameters(node: Node, node_name: str = NODE_NAME,
         values[spec.name] = _declare(node, spec, parameter_descriptor(spec, choices), given)
     if given is None:
         raise CommandLineError(
-            "--ros-args", f"a parameter that node {fqn} does not have is set to an empty list "
+            "command line", f"a parameter that node {fqn} does not have is set to an empty list "
             "([]), which rclpy cannot declare, so it cannot be checked; remove it")
     return values, profiles
 
@@ -384,24 +388,30 @@ class Configuration:
 
 
 def read(args: Sequence[str],
-         topic_names: Callable[[MonitorSettings], Iterable[str]] = lambda settings: ()
-         ) -> Configuration:
+         topic_names: Callable[[MonitorSettings], Iterable[str]] = lambda settings: (),
+         node_args: Sequence[str] = ()) -> Configuration:
     """The configuration ``args`` (``args[0]`` the program) gives node ``mos_monitor``, read
     exactly as the live node reads it, on a node that is never spun.
 
-    ``topic_names(settings)`` lists the names to resolve. The context is shut down before this
-    returns.
+    ``node_args`` are the node's own ROS arguments (``cli_args``, which rcl applies over
+    ``args``). ``topic_names(settings)`` lists the names to resolve. The context is shut down
+    before this returns.
 
     Raises:
         ConfigurationError: as :func:`declare_parameters`, and from
             :func:`~mos_monitor.settings.build_settings`.
     """
+    node_kwargs = {"cli_args": list(node_args)} if node_args else {}
+    for path in params_files(node_args):
+        _check_readable(path)
+    program_args([NODE_NAME, *node_args])  # rcl checks them before the node is made
     context = init_context(args)
     try:
         node = Node(NODE_NAME, context=context, enable_rosout=False,
-                    start_parameter_services=False)
+                    start_parameter_services=False, **node_kwargs)
         try:
-            values, profiles = declare_parameters(node, NODE_NAME, {}, params_files(args))
+            values, profiles = declare_parameters(
+                node, NODE_NAME, node_kwargs, [*params_files(args), *params_files(node_args)])
             settings = build_settings(values, profiles=profiles)
             topics = {name: node.resolve_topic_name(name) for name in topic_names(settings)}
             return Configuration(node.get_fully_qualified_name(), values, topics)

@@ -1,0 +1,115 @@
+"""mos_monitor.rosconfig against rcl: which params-file sections apply to a node, the command
+line helpers, the shipped file, and the offline read leaving no context behind."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.context import Context  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import parameter_dict_from_yaml_file  # noqa: E402
+
+from mos_monitor import rosconfig  # noqa: E402
+from mos_monitor.settings import SPECS  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+SECTIONS = ["mos_monitor", "/mos_monitor", "/**", "/*", "/*/mos_monitor", "/lab/*", "/lab/**",
+            "lab/mos_monitor", "/**/mos_monitor", "/lab/mos_monitor", "mos_monitr", "/**/lab/*",
+            "/a/b/mos_monitor", "left_monitor", "/*/*"]
+NODES = [("mos_monitor", "/"), ("mos_monitor", "/lab"), ("left_monitor", "/"),
+         ("mos_monitor", "/a/b"), ("mos_monitor_2", "/lab")]
+
+
+def rcl_applies(tmp_path, section: str, name: str, namespace: str) -> bool:
+    """Whether rcl gives node ``namespace/name`` the parameters of ``section``."""
+    path = tmp_path / "one.yaml"
+    path.write_text(f'"{section}":\n  ros__parameters:\n    marker: 1\n')
+    context = Context()
+    context.init(["probe"])
+    try:
+        node = Node(name, namespace=namespace, context=context, use_global_arguments=False,
+                    cli_args=["--ros-args", "--params-file", str(path)], enable_rosout=False,
+                    start_parameter_services=False,
+                    automatically_declare_parameters_from_overrides=True)
+        try:
+            return node.has_parameter("marker")
+        finally:
+            node.destroy_node()
+    finally:
+        rosconfig.shutdown_context(context)
+
+
+def test_section_matching_agrees_with_rcl(tmp_path):
+    matched = 0
+    for section in SECTIONS:
+        for name, namespace in NODES:
+            fqn = f"{namespace.rstrip('/')}/{name}"
+            expected = rcl_applies(tmp_path, section, name, namespace)
+            assert rosconfig.section_matches(section, fqn) is expected, (section, fqn)
+            matched += expected
+    assert 10 < matched < len(SECTIONS) * len(NODES)   # both outcomes are exercised
+
+
+def test_file_sections_follow_rcl_nesting(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters: {use_sim_time: false}\n"
+                    "lab:\n  mos_monitor:\n    ros__parameters: {model: sh}\n"
+                    "  other:\n    ros__parameters: {rate: 1}\n"
+                    "on:\n  ros__parameters: {x: 1}\n")
+    assert rosconfig.file_sections(str(path)) == ["/**", "lab/mos_monitor", "lab/other", "on"]
+
+
+def test_command_line_helpers():
+    argv = ["bag", "--ros-args", "--params-file", "a.yaml", "-r", "a:=b", "--", "--params-file",
+            "no", "-p", "x:=1", "--ros-args", "--params-file", "b.yaml"]
+    ros, rest = rosconfig.split_ros_args(argv)
+    assert rest == ["bag", "--params-file", "no", "-p", "x:=1"]
+    assert ros == ["--ros-args", "--params-file", "a.yaml", "-r", "a:=b", "--", "--ros-args",
+                   "--params-file", "b.yaml"]
+    assert rosconfig.params_files(argv) == ["a.yaml", "b.yaml"]
+    # rcl's view of the same line: outside --ros-args, x:=1 is a (deprecated) remap to it
+    assert rosconfig.program_args(["bag", "--ros-args", "-r", "a:=b", "--", "-o", "out"]) == [
+        "bag", "-o", "out"]
+    with pytest.raises(rosconfig.CommandLineError, match="unknown ROS argument -x"):
+        rosconfig.program_args(["bag", "--ros-args", "-x"])
+
+
+def test_shipped_params_file_lists_every_parameter_and_is_valid(repo):
+    path = str(repo / "config" / "mos_monitor.yaml")
+    names = set(parameter_dict_from_yaml_file(path, target_nodes=["mos_monitor"]))
+    assert names == set(SPECS), "config/mos_monitor.yaml should show every parameter"
+    config = rosconfig.read(["test", "--ros-args", "--params-file", path],
+                            lambda settings: ["com", "~/margin/min"])
+    assert config.node == "/mos_monitor"
+    assert config.values["axes.enabled"] == ["sagittal", "frontal"]
+    assert config.topics == {"com": "/com", "~/margin/min": "/mos_monitor/margin/min"}
+
+
+def test_read_shuts_its_context_down(monkeypatch):
+    """Nothing forked after the offline read (--jobs workers, CSV and figure children)
+    inherits a live ROS context or DDS participant."""
+    made = []
+    init = rosconfig.init_context
+
+    def spy(args):
+        made.append(init(args))
+        return made[-1]
+
+    monkeypatch.setattr(rosconfig, "init_context", spy)
+    rosconfig.read(["test", "--ros-args", "-p", "model:=sh"])
+    with pytest.raises(rosconfig.ConfigurationError):
+        rosconfig.read(["test", "--ros-args", "-p", "model:=fancy"])
+    assert len(made) == 2
+    for context in made:     # shut down and released: its handle is gone
+        with pytest.raises(Exception, match="destruction was requested"):
+            context.ok()
+
+
+def test_describe_words_parameter_and_command_line_errors():
+    assert rosconfig.describe(rosconfig.ConfigurationError("subject.mass", "too small")) == (
+        "parameter subject.mass: too small")
+    assert rosconfig.describe(rosconfig.CommandLineError("params file a.yaml", "empty")) == (
+        "params file a.yaml: empty")
