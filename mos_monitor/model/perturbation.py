@@ -130,6 +130,27 @@ class AxisSchedule:
             )
         return AxisSchedule(pulses, waveform)
 
+    def scaled(self, factor: float) -> "AxisSchedule":
+        """The same schedule with every acceleration multiplied by ``factor`` (timing unchanged)."""
+        pulses = tuple(Pulse(p.start, p.end, p.accel * factor) for p in self.pulses)
+        waveform = None
+        if self.waveform is not None:
+            waveform = SampledWaveform(
+                self.waveform.times, tuple(a * factor for a in self.waveform.accels)
+            )
+        return AxisSchedule(pulses, waveform)
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        """Sorted trial times (s) at which ẍb(t) is not smooth: pulse edges, waveform samples.
+
+        Between two consecutive breakpoints the planned acceleration is linear in time.
+        """
+        times = {t for p in self.pulses for t in (p.start, p.end)}
+        if self.waveform is not None:
+            times.update(self.waveform.times)
+        return tuple(sorted(times))
+
     def accel(self, t: np.ndarray | float) -> np.ndarray:
         """The planned platform acceleration ẍb(t), m/s², at trial times ``t`` (s)."""
         t = np.asarray(t, dtype=float)
