@@ -1,0 +1,102 @@
+"""Many linear programs on N processes, with a small progress bar on stderr."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import Callable, Optional, Sequence, TextIO, TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Seconds between two redraws of the bar.
+REDRAW_S = 0.1
+#: Width of the bar, characters.
+BAR_WIDTH = 28
+
+
+class Progress:
+    """``label [#########.........]  123/462  45.6 LP/s  ETA 7 s`` on one stderr line.
+
+    Silent unless ``stream`` is a terminal and ``enabled`` (``--quiet`` turns it off); a
+    redirected stderr (a log file, CI) gets nothing, not a stream of carriage returns.
+
+    Args:
+        total: number of units (linear programs) to do.
+        label: what is being done.
+        stream: where to draw (default ``sys.stderr``).
+        enabled: False keeps it silent whatever the stream.
+    """
+
+    def __init__(self, total: int, label: str, *, stream: Optional[TextIO] = None,
+                 enabled: bool = True) -> None:
+        self.total = max(int(total), 0)
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        isatty = getattr(self.stream, "isatty", None)
+        self.enabled = bool(enabled and isatty is not None and isatty())
+        self.done = 0
+        self._start = time.monotonic()
+        self._drawn = 0.0
+
+    def update(self, units: int = 1) -> None:
+        """``units`` more are done."""
+        self.done += units
+        now = time.monotonic()
+        if self.enabled and (now - self._drawn >= REDRAW_S or self.done >= self.total):
+            self._drawn = now
+            self._draw(now)
+
+    def _draw(self, now: float) -> None:
+        frac = self.done / self.total if self.total else 1.0
+        filled = int(round(BAR_WIDTH * min(frac, 1.0)))
+        elapsed = max(now - self._start, 1e-9)
+        rate = self.done / elapsed
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        eta_text = f"ETA {eta:4.0f} s" if eta != float("inf") else "ETA    ? s"
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (BAR_WIDTH - filled)}] "
+                          f"{self.done}/{self.total}  {rate:6.1f} LP/s  {eta_text}")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the line (if anything was drawn)."""
+        if self.enabled and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _worker_init() -> None:
+    """Workers leave Ctrl-C to the parent, and end quietly when the pool terminates them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def run_all(func: Callable[[T], R], tasks: Sequence[T], *, jobs: int = 1,
+            progress: Optional[Progress] = None,
+            weight: Callable[[T], int] = lambda task: 1) -> list[R]:
+    """``[func(task) for task in tasks]``, on ``jobs`` processes, in task order.
+
+    Args:
+        func: a module-level function (it is pickled to the workers).
+        tasks: picklable arguments, one per call.
+        jobs: processes; 1 runs here, in this process.
+        progress: advanced by ``weight(task)`` as each task finishes.
+        weight: units of ``progress`` per task (e.g. its number of linear programs).
+    """
+    results: list[R] = []
+    if jobs <= 1 or len(tasks) <= 1:
+        for task in tasks:
+            results.append(func(task))
+            if progress is not None:
+                progress.update(weight(task))
+        return results
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    with ctx.Pool(min(jobs, len(tasks)), initializer=_worker_init) as pool:
+        for task, result in zip(tasks, pool.imap(func, tasks, chunksize=1)):
+            results.append(result)
+            if progress is not None:
+                progress.update(weight(task))
+    return results

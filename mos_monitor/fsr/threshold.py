@@ -1,0 +1,144 @@
+"""Step thresholds for planning a protocol: the profile scale at which standing still needs a step.
+
+For a subject standing still at a CoM position, the analytic threshold of each profile and model
+is :func:`mos_monitor.model.fsr.step_threshold`: the smallest factor on the profile's
+accelerations at which the state at the onset leaves the FSR. :func:`solver_threshold` finds
+the same scale with the optimal-control solver alone (a secant search on the scale, each step
+one linear program), which is the check that the two agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Optional, Sequence
+
+from ..model import AxisSchedule, Bounds, PendulumConstants, Subject
+from ..model import fsr as analytic
+from .ocp import ACCURATE, FsrSolver, Transcription
+from .parallel import Progress, run_all
+
+#: Models of the threshold table (Hof's static BoS never predicts a step for a standing person).
+THRESHOLD_MODELS: tuple[str, ...] = ("nsh", "sh")
+#: Columns of ``fsr_threshold.csv`` (the contract of issue 9).
+THRESHOLD_COLUMNS: tuple[str, ...] = ("profile", "model", "com_m", "scale")
+#: The secant search stops when the edge velocity / Ω is this close to zero, m.
+EDGE_TOLERANCE_M = 1e-9
+#: ... or after this many linear programs.
+MAX_LPS = 12
+
+
+class SolverThreshold(NamedTuple):
+    """The scale found by optimal control, and what it cost.
+
+    Attributes:
+        scale: the factor at which the solver's FSR edge at the state is zero.
+        edge_mm: that edge (velocity / Ω, mm) at ``scale``: how close the search came to 0.
+        lps: linear programs solved.
+    """
+
+    scale: float
+    edge_mm: float
+    lps: int
+
+
+def solver_threshold(*, subject: Subject, bounds: Bounds, schedule: AxisSchedule, model: str,
+                     x: float, t: float, side: str, guess: float,
+                     transcription: Transcription = ACCURATE) -> SolverThreshold:
+    """The scale s at which the optimal-control FSR edge at (x, v = 0, t) reaches zero.
+
+    Args:
+        subject, bounds, schedule, model: as for :class:`~mos_monitor.fsr.ocp.FsrSolver`.
+        x: CoM position, m.  t: trial time of the state, s.
+        side: ``"forward"`` (the upper edge v+ falls to 0) or ``"backward"`` (v− rises to 0).
+        guess: a starting scale (the analytic one); the search starts from 0 and ``guess``.
+        transcription: of the linear programs.
+
+    Returns:
+        :class:`SolverThreshold`.
+    """
+    lp_side = "upper" if side == "forward" else "lower"
+    omega = PendulumConstants.for_model(model, subject).omega
+
+    def edge(scale: float) -> float:
+        solver = FsrSolver(subject=subject, bounds=bounds, schedule=schedule.scaled(scale),
+                           model=model, transcription=transcription)
+        return solver.boundary(x0=x, t0=t, side=lp_side) / omega
+
+    s0, s1 = 0.0, guess
+    e0, e1 = edge(s0), edge(s1)
+    lps = 2
+    while abs(e1) > EDGE_TOLERANCE_M and lps < MAX_LPS and e1 != e0:
+        s0, s1 = s1, s1 - e1 * (s1 - s0) / (e1 - e0)
+        e0, e1 = e1, edge(s1)
+        lps += 1
+    return SolverThreshold(s1, e1 * 1000.0, lps)
+
+
+@dataclass(frozen=True)
+class ThresholdTask:
+    """One profile and model of the table."""
+
+    profile: str
+    axis: str
+    subject: Subject
+    bounds: Bounds
+    schedule: AxisSchedule
+    model: str
+    x: float
+    check: bool
+    transcription: Transcription
+
+
+class ThresholdRow(NamedTuple):
+    """One line of the threshold table.
+
+    Attributes:
+        profile, axis, model: what it is for.
+        com_m: the CoM position standing still, m (platform frame, along the axis).
+        scale: the analytic threshold (``inf``: never; 0: already outside the FSR).
+        side: ``forward``/``backward`` (``left``/``right`` on the frontal axis), or ``""``.
+        t_s: the onset, s.
+        solver_scale: the optimal-control threshold, or NaN when not checked or not finite.
+        solver_lps: linear programs it took.
+    """
+
+    profile: str
+    axis: str
+    model: str
+    com_m: float
+    scale: float
+    side: str
+    t_s: float
+    solver_scale: float
+    solver_lps: int
+
+    @property
+    def relative_difference(self) -> float:
+        """(solver − analytic)/analytic, or NaN."""
+        if not (math.isfinite(self.solver_scale) and self.scale > 0.0
+                and math.isfinite(self.scale)):
+            return math.nan
+        return (self.solver_scale - self.scale) / self.scale
+
+
+def _threshold(task: ThresholdTask) -> ThresholdRow:
+    th = analytic.step_threshold(subject=task.subject, bounds=task.bounds,
+                                 schedule=task.schedule, model=task.model, x=task.x)
+    side = th.side
+    if task.axis == "frontal":
+        side = {"forward": "left", "backward": "right"}.get(side, side)
+    solver_scale, lps = math.nan, 0
+    if task.check and math.isfinite(th.scale) and th.scale > 0.0:
+        found = solver_threshold(subject=task.subject, bounds=task.bounds,
+                                 schedule=task.schedule, model=task.model, x=task.x, t=th.t,
+                                 side=th.side, guess=th.scale, transcription=task.transcription)
+        solver_scale, lps = found.scale, found.lps
+    return ThresholdRow(task.profile, task.axis, task.model, task.x, th.scale, side, th.t,
+                        solver_scale, lps)
+
+
+def thresholds(*, tasks: Sequence[ThresholdTask], jobs: int = 1,
+               progress: Optional[Progress] = None) -> list[ThresholdRow]:
+    """The threshold table: one row per task, in order (``progress`` counts tasks)."""
+    return run_all(_threshold, tasks, jobs=jobs, progress=progress)
