@@ -34,6 +34,7 @@ setup(
         "console_scripts": [
             "mos_monitor = mos_monitor.node:main",
             "replay = mos_monitor.replay:main",
+            "fsr = mos_monitor.fsr.cli:main",
             "play = mos_monitor.play:main",
             "simulate = mos_monitor.simulate:main",
         ],

@@ -127,3 +127,22 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
         proc.close()
     assert rc == 0 and elapsed < 1.0, output
     assert "Traceback" not in output
+
+
+def test_installed_fsr_executable(install, tmp_path):
+    """``ros2 run mos_monitor fsr`` resolves to lib/mos_monitor/fsr, which runs from the install
+    tree with the installed configuration (params file, profiles and fsr_profiles.yaml)."""
+    prefix = install / "mos_monitor"
+    exe = prefix / "lib" / "mos_monitor" / "fsr"
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    config = prefix / "share" / "mos_monitor" / "config"
+    assert (config / "fsr_profiles.yaml").is_file()
+    env = node_env({"AMENT_PREFIX_PATH": os.pathsep.join([str(prefix), sys.prefix])},
+                   pythonpath=str(site_packages(install)))
+    result = subprocess.run(
+        [str(exe), "threshold", "--profile", "fsr_sinusoid", "--no-verify", "-q",
+         "--params-file", str(config / "mos_monitor.yaml"), "-o", str(tmp_path)],
+        env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    lines = (tmp_path / "fsr_threshold.csv").read_text().splitlines()
+    assert lines[0] == "profile,model,com_m,scale" and len(lines) == 3
