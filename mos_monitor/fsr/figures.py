@@ -57,7 +57,7 @@ def draw_map(out: BinaryIO, *, name: str, subject: Subject, bounds: Bounds,
     ax3.set_zlabel("max. velocity v$_+$/ω (m)")
     ax3.view_init(elev=24, azim=-132)
 
-    top = fig.add_axes([0.66, 0.58, 0.31, 0.28])
+    top = fig.add_axes([0.66, 0.62, 0.31, 0.24])
     tt1 = np.unique(np.concatenate([np.linspace(t_lo, t_hi, 2001),
                                     np.asarray([b for b in schedule.breakpoints
                                                 if t_lo <= b <= t_hi])]))
@@ -66,7 +66,7 @@ def draw_map(out: BinaryIO, *, name: str, subject: Subject, bounds: Bounds,
     top.set_ylabel(f"ẍ$_b$ {axis} (m/s²)", fontsize=8)
     top.tick_params(labelsize=7)
     top.set_xlim(t_lo, t_hi)
-    bottom = fig.add_axes([0.66, 0.12, 0.31, 0.38], sharex=top)
+    bottom = fig.add_axes([0.66, 0.10, 0.31, 0.36], sharex=top)
     diff = (fine.upper["nsh"] - fine.upper["sh"]) / omega * 1000.0
     for j, cn in enumerate(grid.com_norms.tolist()):
         k = int(np.argmin(np.abs(fine_c - cn)))
@@ -74,7 +74,8 @@ def draw_map(out: BinaryIO, *, name: str, subject: Subject, bounds: Bounds,
     bottom.set_xlabel("time (s)", fontsize=8)
     bottom.set_ylabel("NSh − Sh, v$_+$/ω (mm)", fontsize=8)
     bottom.tick_params(labelsize=7)
-    bottom.legend(title="CoM position", fontsize=6, title_fontsize=6, ncol=2, frameon=False)
+    bottom.legend(title="CoM position", fontsize=6, title_fontsize=6, ncol=4, loc="lower center",
+                  bbox_to_anchor=(0.5, 1.0), frameon=False, columnspacing=0.8)
     fig.suptitle(f"{name}: upper boundary of the feasible stability region "
                  f"({LABELS.get(model, model)})" + (f"\n{caption}" if caption else ""),
                  fontsize=10)
