@@ -39,7 +39,7 @@ from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, Perturbation
 from ..model import fsr as analytic
 from ..model import load_profiles
 from ..replay import AtomicFile, OutputError
-from ..settings import build_settings, load_params_file, package_config_dir, static_bounds
+from ..settings import build_settings, package_config_dir, static_bounds
 from . import grid, sensitivity, threshold
 from .ocp import ACCURATE, FIRST_ORDER
 from .parallel import Progress
@@ -83,11 +83,10 @@ def load_configuration(params_files: Sequence[str],
     Raises:
         ConfigurationError: naming the parameter or profiles-file field that is wrong.
     """
+    from .. import rosconfig
     files = list(params_files) or [str(package_config_dir() / "mos_monitor.yaml")]
-    values: dict = {}
-    for path in files:
-        values.update(load_params_file(path))
-    values.pop("use_sim_time", None)
+    rcl_args = [_PROG, "--ros-args", *(t for f in files for t in ("--params-file", f)), "--"]
+    values = dict(rosconfig.read(rcl_args).values)
     values.pop("profile", None)            # the node's armed profile: not ours to check
     given = None
     if profiles_files:
