@@ -38,6 +38,12 @@ mos_monitor:
       max_wait: 0.03           # s, a CoM sample waits this long for its platform partner
     trigger:
       max_offset: 10.0         # s, triggers further from the input stamps are refused
+      motion_check: 0.1        # m/s, platform movement with no trial running is reported
+    limits:                    # beyond these an input is rejected as implausible
+      position: 100.0          # m, any lab coordinate
+      offset: 3.0              # m, CoM from the platform origin
+      com_velocity: 10.0       # m/s
+      platform_velocity: 5.0   # m/s
     step:
       debounce_samples: 1
     qos:

@@ -72,6 +72,18 @@ FAULTS: dict[str, str] = {
     "platform_stamp_ahead": "platform stamp far ahead of the platform stream's time line "
                             "(a wild stamp)",
     "platform_frame": "platform frame_id is not lab_frame",
+    "com_implausible": "CoM position or velocity beyond limits.* (a corrupted value?)",
+    "platform_implausible": "platform position or velocity beyond limits.* (a corrupted value?)",
+    "com_malformed": "com message that cannot be decoded",
+    "platform_malformed": "platform message that cannot be decoded",
+    "trial_start_malformed": "trial_start message that cannot be decoded",
+    "bos_markers_malformed": "bos_markers message that cannot be decoded",
+    "input_wrong_type": "a publisher of another message type on an input topic: its messages "
+                        "never arrive",
+    "input_qos_incompatible": "a publisher whose QoS cannot reach this subscription (e.g. best "
+                              "effort to a reliable one): its messages never arrive",
+    "platform_moved_without_trial": "the platform moved while no trial was running: a lost "
+                                    "trial_start? (trigger.motion_check)",
     "trigger_unknown_profile": "trial_start names an unknown profile; margins suppressed until "
                                "the next valid trigger",
     "onset_undetectable": "trial_start names a profile whose movement never reaches "
@@ -258,6 +270,16 @@ class Monitor:
         #: CoM samples waiting for their platform partner:
         #: (stamp, deadline, lab position, lab velocity, trial, evaluator)
         self._waiting: deque[tuple] = deque()
+        self._max_position = settings["limits.position"]
+        self._max_offset = settings["limits.offset"]
+        self._max_com_velocity = settings["limits.com_velocity"]
+        self._max_platform_velocity = settings["limits.platform_velocity"]
+        self._motion_check = (settings["trigger.motion_check"]
+                              if settings["onset.source"] == "trigger" else 0.0)
+        #: platform mode "trigger": a movement without a trial is being reported (hysteresis)
+        self._moving_untriggered = False
+        #: called with (fault name, Fault) whenever a fault is counted (the node logs them)
+        self.on_fault: Optional[Callable[[str, Fault], object]] = None
         self._com_guard = StampGuard()
         self._platform_guard = StampGuard()
         self._trigger_max_ns = int(round(settings["trigger.max_offset"] * 1e9))
@@ -356,6 +378,34 @@ class Monitor:
         fault.since_report += 1
         fault.last_stamp_ns = stamp_ns
         fault.last_detail = detail
+        if self.on_fault is not None:
+            self.on_fault(name, fault)
+
+    def input_fault(self, name: str, detail: str = "", stamp_ns: int = 0) -> None:
+        """Count a fault the driver found before the Monitor saw a sample: a message that
+        cannot be decoded (``<role>_malformed``; counted as received too), a publisher of the
+        wrong type or QoS (``input_wrong_type``, ``input_qos_incompatible``)."""
+        if name not in FAULTS:
+            raise KeyError(f"unknown fault {name!r}")
+        role = name[:-len("_malformed")] if name.endswith("_malformed") else None
+        if role in self.received:
+            self.received[role] += 1
+        self._fault(name, stamp_ns, detail)
+
+    def _implausible(self, name: str, stamp_ns: int, position: Vector3,
+                     velocity: Optional[Vector3], max_velocity: float, parameter: str) -> bool:
+        """True (and a fault counted) if a value is beyond the limits.* parameters."""
+        limit = self._max_position
+        if abs(position[0]) > limit or abs(position[1]) > limit or abs(position[2]) > limit:
+            self._fault(name, stamp_ns, f"position {tuple(position)} m beyond "
+                        f"limits.position {limit:g} m")
+            return True
+        if velocity is not None and (abs(velocity[0]) > max_velocity or abs(velocity[1]) >
+                                     max_velocity or abs(velocity[2]) > max_velocity):
+            self._fault(name, stamp_ns, f"velocity {tuple(velocity)} m/s beyond {parameter} "
+                        f"{max_velocity:g} m/s")
+            return True
+        return False
 
     def reset(self, reason: str, *, keep_platform: bool = False) -> None:
         """Compute what is waiting, then forget filters, buffers and the trial (e.g. the clock
@@ -395,6 +445,9 @@ class Monitor:
         if not _finite(position, velocity):
             self._fault("platform_nonfinite", stamp_ns)
             return False
+        if self._implausible("platform_implausible", stamp_ns, position, velocity,
+                             self._max_platform_velocity, "limits.platform_velocity"):
+            return False
         guard = self._platform_guard
         previous = guard.stamp_ns
         verdict = guard.check(stamp_ns, now)
@@ -416,7 +469,32 @@ class Monitor:
         self._track.add(stamp_ns, pos, vel)
         if self._onset_from_platform:
             self._follow_onset(stamp_ns, vel)
+        elif self._motion_check:
+            self._check_motion(stamp_ns, vel)
         return True
+
+    def _check_motion(self, stamp_ns: int, vel: tuple) -> None:
+        """Trigger mode: platform movement while no trial is running means a lost trigger
+        (reported once per movement: until the speed falls below half the threshold)."""
+        speed = math.sqrt(sum(vel[i] * vel[i] for i, _ in self._axes))
+        if self._moving_untriggered:
+            if speed < 0.5 * self._motion_check:
+                self._moving_untriggered = False
+            return
+        if speed <= self._motion_check:
+            return
+        trial = self.trial
+        if trial.start_ns is not None and trial.profile is not None:
+            end = trial.profile.end
+            if end is None or stamp_ns <= trial.start_ns + int(round((end + 2.0) * 1e9)):
+                return                  # the trial's own perturbation (or its settling)
+        self._moving_untriggered = True
+        what = ("no trigger received yet" if trial.start_ns is None else
+                "no profile armed for the trial" if trial.profile is None else
+                f"{(stamp_ns - trial.start_ns) * 1e-9:.1f} s after the trial's trigger")
+        self._fault("platform_moved_without_trial", stamp_ns,
+                    f"platform at {speed:.3f} m/s, {what}: a lost trial_start? the margins use "
+                    "the static BoS until the next trigger")
 
     def on_trial_start(self, stamp_ns: int, profile_name: str = "",
                        recv_ns: Optional[int] = None) -> bool:
@@ -571,6 +649,10 @@ class Monitor:
         if not (_finite(position) if self._point_input else _finite(position, velocity)):
             self._fault("com_nonfinite", stamp_ns)
             return False
+        if self._implausible("com_implausible", stamp_ns, position,
+                             None if self._point_input else velocity, self._max_com_velocity,
+                             "limits.com_velocity"):
+            return False
         guard = self._com_guard
         previous = guard.stamp_ns
         verdict = guard.check(stamp_ns, now)
@@ -609,6 +691,10 @@ class Monitor:
             velocity = self._velocity.update(stamp_ns, position)
             if velocity is None:
                 self._fault("com_velocity_warmup", stamp_ns)
+                return False
+            if max(map(abs, velocity)) > self._max_com_velocity:
+                self._fault("com_implausible", stamp_ns, f"estimated velocity {tuple(velocity)}"
+                            f" m/s beyond limits.com_velocity {self._max_com_velocity:g} m/s")
                 return False
         if not self._waiting and self._track.covers(stamp_ns):
             self._compute(stamp_ns, position, velocity, trial, self._trial_evaluator)
@@ -659,6 +745,12 @@ class Monitor:
         axes = self._axes
         rel_pos = tuple([s * (position[i] - ppos[i]) for i, s in axes])
         rel_vel = tuple([s * (velocity[i] - pvel[i]) for i, s in axes])
+        limit = self._max_offset
+        if any(x > limit or x < -limit for x in rel_pos):
+            self._fault("com_implausible", stamp_ns, f"CoM {rel_pos} m from the platform origin,"
+                        f" beyond limits.offset {limit:g} m")
+            trial.rejected += 1
+            return
         t_trial = None if trial.start_ns is None else (stamp_ns - trial.start_ns) * 1e-9
         margins = evaluator.evaluate(t_trial, rel_pos, rel_vel)
         step = tuple([d.update(m.min < 0.0) for d, m in zip(trial.debounce, margins)])

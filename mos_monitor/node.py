@@ -37,7 +37,6 @@ import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PolygonStamped
 from nav_msgs.msg import Odometry
@@ -47,16 +46,17 @@ from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
 )
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Bool, Float64, Header
 
 from . import cdr, rosconfig
 from .diagnostics import DiagnosticsReporter, StatusRecord
 from .model import MODELS, ConfigurationError
-from .monitor import Monitor, MonitorSample
+from .diagnostics import BENIGN_FAULTS
+from .monitor import FAULTS, Monitor, MonitorSample
 from .outputs import BOOL, FLOAT64, POINT, POLYGON, Layout, encoder, output_messages
 from .settings import (
     NODE_NAME, SPECS, MonitorSettings, build_settings, check_value, static_bounds,
@@ -85,35 +85,27 @@ DEFAULT_EXECUTOR = "events"
 EXIT_CONFIG = 2
 
 _BOS_PARAMS = ("bos.forward", "bos.backward", "bos.left", "bos.right")
-#: The message class of each output type.
-_MESSAGE_CLASSES = {FLOAT64: Float64, BOOL: Bool, POINT: PointStamped, POLYGON: PolygonStamped}
 
 
-def _stamp_ns(stamp: TimeMsg) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-# -- the Odometry inputs, read without building the message -----------------------------------
+# -- inputs, read without building the messages ----------------------------------------------
 #
 # Deserializing a nav_msgs/Odometry into a Python message costs ~45-57 µs (its two 36-double
 # covariance arrays); the node needs 8 numbers and a string from it, twice per sample (CoM and
-# platform). The subscriptions are raw and read those fields straight from the CDR bytes with
-# the same reader as the replay (mos_monitor.cdr); any encoding other than plain little-endian
-# CDR goes through rclpy's deserialize_message.
+# platform). Every subscription is raw, and the messages are read with the replay's reader
+# (mos_monitor.cdr): the same numbers in both drivers, and bytes that cannot be decoded are an
+# input fault (counted, logged) rather than an error inside rclpy's executor.
 
-def _odometry_by_rclpy(data: bytes) -> tuple[int, str, tuple, tuple]:
-    msg = deserialize_message(data, Odometry)
-    p, v = msg.pose.pose.position, msg.twist.twist.linear
-    return (_stamp_ns(msg.header.stamp), msg.header.frame_id, (p.x, p.y, p.z), (v.x, v.y, v.z))
+#: (topic, message type) of each input, by the role the Monitor counts it under.
+INPUTS = {"com": ("com", "nav_msgs/msg/Odometry"),
+          "platform": ("platform", "nav_msgs/msg/Odometry"),
+          "trial_start": ("trial_start", "std_msgs/msg/Header"),
+          "bos_markers": ("bos_markers", "geometry_msgs/msg/PolygonStamped")}
+#: The message class of each input and output type.
+_MESSAGE_CLASSES = {FLOAT64: Float64, BOOL: Bool, POINT: PointStamped, POLYGON: PolygonStamped,
+                    "nav_msgs/msg/Odometry": Odometry, "std_msgs/msg/Header": Header}
+#: A kind of fault is logged at its first occurrence, then at most this often (with counts), s.
+FAULT_LOG_PERIOD_S = 5.0
 
-
-def parse_odometry(data: bytes) -> tuple[int, str, tuple, tuple]:
-    """(stamp ns, header.frame_id, pose.pose.position, twist.twist.linear) of a serialized
-    nav_msgs/Odometry."""
-    return cdr.decode_odometry(data, _odometry_by_rclpy)
-
-
-# -- the node ---------------------------------------------------------------------------------
 
 class Publications:
     """The node's publishers, one per topic of :func:`~mos_monitor.outputs.output_messages`,
@@ -232,16 +224,32 @@ class MonitorNode(Node):
         self._outputs = Publications(self, self.settings, out_qos, step_qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
-        # Subscriptions: sensor data (best effort) unless qos.reliable.
+        # Subscriptions, all raw (see INPUTS): com and platform sensor data (best effort)
+        # unless qos.reliable; the trigger reliable, deep enough for a burst of triggers (a
+        # trigger is an event, not a stream; a best-effort publisher cannot reach it, which
+        # the incompatible-QoS event reports); the markers as the inputs.
         in_qos = input_qos(self.settings["qos.reliable"])
-        event_qos = QoSProfile(depth=10, reliability=in_qos.reliability)
-        if self.settings["com.msg_type"] == "point":
-            self.create_subscription(PointStamped, "com", self._on_com_point, in_qos)
-        else:
-            self.create_subscription(Odometry, "com", self._on_com_odometry, in_qos, raw=True)
-        self.create_subscription(Odometry, "platform", self._on_platform, in_qos, raw=True)
-        self.create_subscription(Header, "trial_start", self._on_trial_start, event_qos)
-        self.create_subscription(PolygonStamped, "bos_markers", self._on_bos_markers, event_qos)
+        trigger_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.VOLATILE)
+        markers_qos = QoSProfile(depth=10, reliability=in_qos.reliability)
+        point = self.settings["com.msg_type"] == "point"
+        self._inputs = dict(INPUTS)
+        if point:
+            self._inputs["com"] = ("com", POINT)
+        self._decode_com = cdr.decode_point_stamped if point else cdr.decode_odometry
+        self._input_subs: dict[str, Any] = {}
+        for role, qos, callback in (("com", in_qos, self._on_com),
+                                    ("platform", in_qos, self._on_platform),
+                                    ("trial_start", trigger_qos, self._on_trial_start),
+                                    ("bos_markers", markers_qos, self._on_bos_markers)):
+            topic, msgtype = self._inputs[role]
+            self._input_subs[role] = self.create_subscription(
+                _MESSAGE_CLASSES[msgtype], topic, callback, qos, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    incompatible_qos=functools.partial(self._on_incompatible_qos, role)))
+        self._wrong_publishers: set[tuple[str, str, str]] = set()
+        self._fault_logged: dict[str, tuple[float, int]] = {}
+        self.monitor.on_fault = self._log_fault
 
         # Run-time parameter changes, clock jumps, diagnostics on the steady clock (they keep
         # coming with use_sim_time and no /clock).
@@ -302,24 +310,28 @@ class MonitorNode(Node):
 
     # -- inputs ------------------------------------------------------------------------------
 
-    @_guarded
-    def _on_com_odometry(self, data: bytes) -> None:
-        """A serialized nav_msgs/Odometry on ``com``."""
-        stamp_ns, frame, position, velocity = parse_odometry(data)
-        self.monitor.on_com(stamp_ns, frame, position, velocity, self.receive_clock())
+    def _decode(self, role: str, decoder: Callable[[bytes], tuple], data: bytes
+                ) -> Optional[tuple]:
+        """``decoder(data)``, or None with a ``<role>_malformed`` input fault counted."""
+        try:
+            return decoder(data)
+        except cdr.CdrError as exc:
+            self.monitor.input_fault(f"{role}_malformed", f"{len(data)} bytes: {exc}")
+            return None
 
     @_guarded
-    def _on_com_point(self, msg: PointStamped) -> None:
-        header = msg.header
-        p = msg.point
-        self.monitor.on_com(_stamp_ns(header.stamp), header.frame_id, (p.x, p.y, p.z), None,
-                            self.receive_clock())
+    def _on_com(self, data: bytes) -> None:
+        """A serialized nav_msgs/Odometry (or PointStamped) on ``com``."""
+        fields = self._decode("com", self._decode_com, data)
+        if fields is not None:
+            self.monitor.on_com(*fields, recv_ns=self.receive_clock())   # point: no velocity
 
     @_guarded
     def _on_platform(self, data: bytes) -> None:
         """A serialized nav_msgs/Odometry on ``platform``."""
-        stamp_ns, frame, position, velocity = parse_odometry(data)
-        self.monitor.on_platform(stamp_ns, frame, position, velocity, self.receive_clock())
+        fields = self._decode("platform", cdr.decode_odometry, data)
+        if fields is not None:
+            self.monitor.on_platform(*fields, recv_ns=self.receive_clock())
 
     @_guarded
     def _on_pairing_timer(self) -> None:
@@ -330,9 +342,12 @@ class MonitorNode(Node):
         self.monitor.flush()
 
     @_guarded
-    def _on_trial_start(self, msg: Header) -> None:
-        name = msg.frame_id
-        stamp_ns = _stamp_ns(msg.stamp)
+    def _on_trial_start(self, data: bytes) -> None:
+        """A serialized std_msgs/Header on ``trial_start``."""
+        fields = self._decode("trial_start", cdr.decode_header, data)
+        if fields is None:
+            return
+        stamp_ns, name = fields
         monitor = self.monitor
         refused = monitor.faults["trigger_implausible"].count
         if monitor.on_trial_start(stamp_ns, name, self.receive_clock()):
@@ -359,9 +374,52 @@ class MonitorNode(Node):
                                    "reaches onset.velocity_threshold; trigger ignored")
 
     @_guarded
-    def _on_bos_markers(self, msg: PolygonStamped) -> None:
-        self.monitor.on_bos_markers(_stamp_ns(msg.header.stamp), msg.header.frame_id,
-                                    [(q.x, q.y, q.z) for q in msg.polygon.points])
+    def _on_bos_markers(self, data: bytes) -> None:
+        """A serialized geometry_msgs/PolygonStamped on ``bos_markers``."""
+        fields = self._decode("bos_markers", cdr.decode_polygon_stamped, data)
+        if fields is not None:
+            self.monitor.on_bos_markers(*fields)
+
+    # -- what is wrong with the inputs, on the console ---------------------------------------
+
+    def _log_fault(self, name: str, fault) -> None:
+        """The Monitor's ``on_fault``: the first of each kind at once, then at most every
+        FAULT_LOG_PERIOD_S with the count since."""
+        now = time.monotonic()
+        last = self._fault_logged.get(name)
+        if last is not None and now - last[0] < FAULT_LOG_PERIOD_S:
+            return
+        since = fault.count - (last[1] if last is not None else 0)
+        self._fault_logged[name] = (now, fault.count)
+        count = (f"{since} since the last report, {fault.count} in all" if last is not None
+                 else "first occurrence")
+        detail = f": {fault.last_detail}" if fault.last_detail else ""
+        level = self.get_logger().info if name in BENIGN_FAULTS else self.get_logger().warn
+        level(f"{name} ({count}): {FAULTS[name]}{detail}")
+
+    @_guarded
+    def _on_incompatible_qos(self, role: str, info) -> None:
+        topic = self._input_subs[role].topic_name
+        policy = getattr(info.last_policy_kind, "name", str(info.last_policy_kind))
+        detail = (f"{topic}: {info.total_count} publisher(s) whose {policy} QoS cannot reach "
+                  f"this {'reliable' if role == 'trial_start' else 'subscription'}; publish "
+                  f"{'reliable' if role == 'trial_start' else 'with a compatible QoS'} (or set "
+                  "qos.reliable false for com/platform)")
+        self.monitor.input_fault("input_qos_incompatible", detail)
+
+    def _check_publishers(self) -> None:
+        """Publishers of another type on an input topic never reach the subscription and DDS
+        says nothing: name them (once each)."""
+        for role, sub in self._input_subs.items():
+            expected = self._inputs[role][1]
+            for info in self.get_publishers_info_by_topic(sub.topic_name):
+                key = (sub.topic_name, info.topic_type, f"{info.node_namespace}/{info.node_name}")
+                if info.topic_type == expected or key in self._wrong_publishers:
+                    continue
+                self._wrong_publishers.add(key)
+                self.monitor.input_fault(
+                    "input_wrong_type", f"{key[2].replace('//', '/')} publishes "
+                    f"{info.topic_type} on {sub.topic_name}; {role} must be {expected}")
 
     @_guarded
     def _on_clock_jump(self, jump: TimeJump) -> None:
@@ -387,6 +445,7 @@ class MonitorNode(Node):
 
     @_guarded
     def _on_diagnostics_timer(self) -> None:
+        self._check_publishers()
         now = time.monotonic()
         elapsed, self._diag_last = now - self._diag_last, now
         records = self.diagnostics_records(elapsed)

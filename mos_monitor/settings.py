@@ -139,6 +139,22 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("trigger.max_offset", 10.0,
               "a trial_start whose stamp is further than this from the current CoM (or "
               "platform) stamps is refused as implausible, s", minimum=0.1, maximum=3600.0),
+    ParamSpec("trigger.motion_check", 0.1,
+              "with onset.source 'trigger': platform speed above which movement while no trial "
+              "is running (no trigger yet, or 2 s after the trial's last planned acceleration) "
+              "is reported as a lost trigger, m/s; 0 = no check", minimum=0.0, maximum=10.0),
+    ParamSpec("limits.position", 100.0,
+              "a CoM or platform position with a lab coordinate beyond +/- this is rejected as "
+              "implausible (a corrupted value), m", minimum=1.0, maximum=1e6),
+    ParamSpec("limits.offset", 3.0,
+              "a CoM sample further than this from the platform origin on an enabled axis is "
+              "rejected as implausible, m", minimum=0.1, maximum=1e3),
+    ParamSpec("limits.com_velocity", 10.0,
+              "a CoM velocity component beyond +/- this is rejected as implausible, m/s",
+              minimum=0.1, maximum=1e3),
+    ParamSpec("limits.platform_velocity", 5.0,
+              "a platform velocity component beyond +/- this is rejected as implausible, m/s",
+              minimum=0.1, maximum=1e3),
     ParamSpec("step.debounce_samples", 1,
               "consecutive samples with xi_min < 0 (or >= 0) before ~/step_predicted changes; 1 = "
               "no debounce, the flag follows xi_min < 0 sample by sample",

@@ -230,7 +230,7 @@ def test_point_input_estimates_velocity_causally():
 def test_point_velocity_delay_matches_the_stated_one():
     """A ramp in velocity is followed with the lag 1/(2π fc) + dt/2 stated in the parameter."""
     fc, dt, a = 6.0, 0.01, 0.5
-    m = make(**{"com.msg_type": "point", "com.velocity_cutoff": fc})
+    m = make(**{"com.msg_type": "point", "com.velocity_cutoff": fc, "limits.offset": 10.0})
     for k in range(400):
         t = BASE + k * 10 * MS
         feed_platform(m, t)
@@ -494,3 +494,82 @@ def test_a_trigger_far_from_the_input_stamps_is_refused():
     assert m.trial.start_ns is None
     assert m.on_trial_start(BASE + 9_000 * MS, "small_forward")    # within trigger.max_offset
     assert m.trial.start_ns == BASE + 9_000 * MS
+
+
+# -- plausibility, lost triggers, faults found by the drivers -------------------------------------
+
+@pytest.mark.parametrize("com_pos, com_vel, plat_pos, plat_vel, fault", [
+    ((1e6, 0, 1), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),      # a flipped bit
+    ((0, 0, 1e262), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),
+    ((0, 0, 1), (0, 40.0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),
+    ((3.5, 0, 1), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),      # 3.5 m off the platform
+    ((0, 0, 1), (0, 0, 0), (0, -500.0, 0), (0, 0, 0), "platform_implausible"),
+    ((0, 0, 1), (0, 0, 0), (0, 0, 0), (9.0, 0, 0), "platform_implausible"),
+])
+def test_absurd_but_finite_values_are_rejected_not_computed(com_pos, com_vel, plat_pos, plat_vel,
+                                                            fault):
+    m = make()
+    feed_platform(m, BASE)
+    com(m, BASE, "world", (0.02, 0, 1), (0, 0, 0))
+    t = BASE + 10 * MS
+    assert m.on_platform(t, "world", plat_pos, plat_vel) is (fault != "platform_implausible")
+    s = com(m, t, "world", com_pos, com_vel)
+    if fault == "com_implausible":
+        assert s is None
+    else:        # computed with the platform sample before the absurd one, not with it
+        assert s.position == (0.0,) and s.velocity == (0.0,)
+    assert m.faults[fault].count == 1
+    assert "limits." in m.faults[fault].last_detail
+    # and nothing of it sticks: the next good sample is computed
+    t += 10 * MS
+    feed_platform(m, t)
+    assert com(m, t, "world", (0.02, 0, 1), (0, 0, 0)) is not None
+
+
+def test_the_limits_are_parameters():
+    m = make(**{"limits.offset": 5.0})
+    feed_platform(m, BASE)
+    assert com(m, BASE, "world", (3.5, 0, 1), (0, 0, 0)) is not None
+
+
+def test_platform_motion_without_a_trial_is_a_lost_trigger_once_per_movement():
+    m = make()
+    seen = []
+    m.on_fault = lambda name, fault: seen.append(name)
+
+    def move(start_ms, end_ms, speed):
+        for k in range(start_ms, end_ms, 10):
+            m.on_platform(BASE + k * MS, "world", (0, 0, 0), (speed, 0, 0))
+
+    move(0, 500, 0.0)
+    move(500, 800, -0.5)                  # a perturbation, no trigger: reported once
+    move(800, 1500, 0.0)
+    assert seen.count("platform_moved_without_trial") == 1
+    assert "no trigger received yet" in m.faults["platform_moved_without_trial"].last_detail
+    m.on_trial_start(BASE + 1500 * MS, "large_backward")
+    move(1500, 3500, 0.0)
+    move(3500, 4100, -0.5)                # the trial's own perturbation (2.0-2.6 s): fine
+    move(4100, 6000, 0.0)
+    assert seen.count("platform_moved_without_trial") == 1
+    move(6000, 6300, 0.5)                 # 4.5 s after the trigger: the next trial's trigger lost
+    assert seen.count("platform_moved_without_trial") == 2
+    assert "after the trial's trigger" in m.faults["platform_moved_without_trial"].last_detail
+
+
+def test_no_lost_trigger_check_when_the_onset_comes_from_the_platform_or_it_is_off():
+    for overrides in ({"onset.source": "platform", "profile": "large_backward"},
+                      {"trigger.motion_check": 0.0}):
+        m = make(**overrides)
+        for k in range(100):
+            m.on_platform(BASE + k * 10 * MS, "world", (0, 0, 0), (-0.5 * (k > 50), 0, 0))
+        assert m.faults["platform_moved_without_trial"].count == 0
+
+
+def test_faults_found_by_a_driver_are_counted_as_input():
+    m = make()
+    m.input_fault("com_malformed", "truncated CDR (12 bytes)")
+    m.input_fault("input_wrong_type", "geometry_msgs/msg/PoseStamped on /com")
+    assert m.received["com"] == 1 and m.faults["com_malformed"].count == 1
+    assert m.faults["input_wrong_type"].last_detail.startswith("geometry_msgs")
+    with pytest.raises(KeyError, match="unknown fault 'com_typo'"):
+        m.input_fault("com_typo")

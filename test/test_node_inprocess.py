@@ -20,9 +20,8 @@ from rclpy.time import Time  # noqa: E402
 from mos_monitor import diagnostics as diag  # noqa: E402
 from mos_monitor.model import MODELS, ConfigurationError  # noqa: E402
 from mos_monitor.monitor import FAULTS, Monitor  # noqa: E402
-from mos_monitor.node import (  # noqa: E402
-    MonitorNode, parse_odometry, program_options,
-)
+from mos_monitor import cdr  # noqa: E402
+from mos_monitor.node import MonitorNode, program_options  # noqa: E402
 from mos_monitor.rosconfig import CommandLineError  # noqa: E402
 from mos_monitor.settings import PARAMETERS, build_settings  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
@@ -39,6 +38,11 @@ DT = 10_000_000
 def odometry(*args, **kwargs) -> bytes:
     """What the node's raw Odometry subscriptions receive."""
     return serialize_message(odometry_msg(*args, **kwargs))
+
+
+def header(*args, **kwargs) -> bytes:
+    """What the node's raw trial_start subscription receives."""
+    return serialize_message(trigger(*args, **kwargs))
 
 
 class Spy:
@@ -98,7 +102,7 @@ def good(node: MonitorNode, stamp: int, x: float = 0.02, y: float = 0.01) -> Non
     """Platform, then CoM, of one instant, received at their stamp."""
     node.receive_clock.t = stamp
     node._on_platform(odometry(stamp, (0.3, -0.1, 0.0), (0.0, 0.0, 0.0)))
-    node._on_com_odometry(odometry(stamp, (0.3 + x, -0.1 + y, 0.9), (0.0, 0.0, 0.0)))
+    node._on_com(odometry(stamp, (0.3 + x, -0.1 + y, 0.9), (0.0, 0.0, 0.0)))
 
 
 # -- parameters ------------------------------------------------------------------------------
@@ -234,7 +238,7 @@ def _check_parse(frame: str, child: str, values) -> None:
     msg.pose.pose.orientation.w = values[6]
     msg.twist.twist.angular.x = values[7]
     msg.pose.covariance[35] = msg.twist.covariance[0] = values[8]
-    stamp_ns, got_frame, pos, vel = parse_odometry(serialize_message(msg))
+    stamp_ns, got_frame, pos, vel = cdr.decode_odometry(serialize_message(msg))
     assert (stamp_ns, got_frame) == (msg.header.stamp.sec * 1_000_000_000 + 999_999_999, frame)
     assert pos == (p.x, p.y, p.z) and vel == (v.x, v.y, v.z)
 
@@ -261,24 +265,34 @@ def test_raw_odometry_reading_matches_rclpy():
 
 def test_raw_odometry_nan_and_other_encodings():
     data = bytearray(odometry(T0, (math.nan, 1.0, 2.0), (0.0, math.inf, 0.0)))
-    _, frame, pos, vel = parse_odometry(bytes(data))
+    _, frame, pos, vel = cdr.decode_odometry(bytes(data))
     assert frame == "world" and math.isnan(pos[0]) and math.isinf(vel[1])
-    data[1] = 0x07  # an encapsulation this reader does not take: rclpy reads it instead
-    from nav_msgs.msg import Odometry
-    from rclpy.serialization import deserialize_message
-    try:
-        msg = deserialize_message(bytes(data), Odometry)
-    except Exception:  # noqa: BLE001
-        with pytest.raises(Exception):
-            parse_odometry(bytes(data))
-    else:
-        p = msg.pose.pose.position
-        assert parse_odometry(bytes(data))[2][1:] == (p.y, p.z)
+    data[1] = 0x07  # an encapsulation the fast path does not take, nor rosbags' reader
+    with pytest.raises(cdr.CdrError, match="not a valid nav_msgs/msg/Odometry"):
+        cdr.decode_odometry(bytes(data))
+
+
+def test_malformed_packets_are_input_faults_not_internal_errors(node):
+    spy = Spy(node)
+    good(node, T0)
+    spy.clear()
+    node._on_com(odometry(T0 + DT, (0.3, 0, 0.9))[:40])             # cut short
+    node._on_platform(b"\x00\x01\x00\x00garbage")
+    node._on_trial_start(b"\x00\x01")
+    node._on_bos_markers(b"")
+    assert spy.total() == 0 and node.internal_errors == 0
+    for role in ("com", "platform", "trial_start", "bos_markers"):
+        assert node.monitor.faults[f"{role}_malformed"].count == 1, role
+    assert "40 bytes" in node.monitor.faults["com_malformed"].last_detail
+    records = {r.name: r for r in node.diagnostics_records(1.0)}
+    assert FAULTS["com_malformed"] in records[diag.INPUTS].message
+    good(node, T0 + 2 * DT)                 # and the node goes on
+    assert len(spy.sent["/mos_monitor/margin/min"]) == 1
 
 
 def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, profiles_file):
     spy = Spy(node)
-    node._on_trial_start(trigger(T0, "large_left"))
+    node._on_trial_start(header(T0, "large_left"))
     out: list = []
     twin = Monitor(build_settings({"profiles_file": str(profiles_file),
                                    "axes.enabled": ["sagittal", "frontal"]}), out.append)
@@ -315,22 +329,22 @@ def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, p
 
 
 BAD_INPUTS = {
-    "com_nonfinite": lambda n, t: n._on_com_odometry(odometry(t + DT, (math.nan, 0, 0.9))),
-    "com_stamp_backwards": lambda n, t: n._on_com_odometry(odometry(t - DT, (0.3, 0, 0.9))),
-    "com_stamp_duplicate": lambda n, t: n._on_com_odometry(odometry(t, (0.3, 0, 0.9))),
-    "com_frame": lambda n, t: n._on_com_odometry(odometry(t + DT, (0.3, 0, 0.9),
+    "com_nonfinite": lambda n, t: n._on_com(odometry(t + DT, (math.nan, 0, 0.9))),
+    "com_stamp_backwards": lambda n, t: n._on_com(odometry(t - DT, (0.3, 0, 0.9))),
+    "com_stamp_duplicate": lambda n, t: n._on_com(odometry(t, (0.3, 0, 0.9))),
+    "com_frame": lambda n, t: n._on_com(odometry(t + DT, (0.3, 0, 0.9),
                                                           frame_id="mocap")),
-    "platform_stale": lambda n, t: (n._on_com_odometry(odometry(t + 10 * DT, (0.3, 0, 0.9))),
+    "platform_stale": lambda n, t: (n._on_com(odometry(t + 10 * DT, (0.3, 0, 0.9))),
                                     setattr(n.receive_clock, "t", t + S), n._on_pairing_timer()),
-    "platform_extrapolated": lambda n, t: (n._on_com_odometry(odometry(t + DT, (0.3, 0, 0.9))),
+    "platform_extrapolated": lambda n, t: (n._on_com(odometry(t + DT, (0.3, 0, 0.9))),
                                            n.flush()),
-    "com_stamp_ahead": lambda n, t: n._on_com_odometry(odometry(t + 10 * S, (0.3, 0, 0.9))),
-    "trigger_implausible": lambda n, t: n._on_trial_start(trigger(t + 3600 * S, "sim_i")),
+    "com_stamp_ahead": lambda n, t: n._on_com(odometry(t + 10 * S, (0.3, 0, 0.9))),
+    "trigger_implausible": lambda n, t: n._on_trial_start(header(t + 3600 * S, "sim_i")),
     "platform_nonfinite": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0),
                                                                (math.inf, 0, 0))),
     "platform_frame": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0), frame_id="odom")),
     "platform_stamp_backwards": lambda n, t: n._on_platform(odometry(t - DT, (0, 0, 0))),
-    "trigger_unknown_profile": lambda n, t: n._on_trial_start(trigger(t, "no_such_profile")),
+    "trigger_unknown_profile": lambda n, t: n._on_trial_start(header(t, "no_such_profile")),
 }
 
 
@@ -354,14 +368,14 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(node, kind):
     assert FAULTS[kind] in records[diag.INPUTS].message
     assert records[diag.INPUTS].level >= diag.WARN
     # and the node keeps going
-    node._on_trial_start(trigger(last + 2 * S))
+    node._on_trial_start(header(last + 2 * S))
     good(node, last + 2 * S + DT)
     assert len(spy.sent["/mos_monitor/margin/min"]) == 1
 
 
 def test_missing_platform(node):
     spy = Spy(node)
-    node._on_com_odometry(odometry(T0, (0.3, 0, 0.9)))
+    node._on_com(odometry(T0, (0.3, 0, 0.9)))
     assert node.monitor.waiting == 1 and node.monitor.faults["platform_missing"].count == 0
     node.receive_clock.t += 31 * 1_000_000      # past platform.max_wait
     node._on_pairing_timer()
@@ -371,7 +385,7 @@ def test_missing_platform(node):
 
 
 def test_unexpected_exception_in_a_callback_is_counted_not_raised(node):
-    node._on_com_odometry(None)  # not a message at all
+    node._on_com(None)  # not a message at all
     assert node.internal_errors == 1
     records = node.diagnostics_records(1.0)
     assert records[-1].level == diag.ERROR and "unexpected" in records[-1].message
@@ -399,7 +413,7 @@ def test_point_input(ros_context, profiles_file):
             msg.header.frame_id = "world"
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(T0 + k * DT, S)
             msg.point.x, msg.point.z = 0.02, 0.9
-            n._on_com_point(msg)
+            n._on_com(serialize_message(msg))
         assert n.monitor.faults["com_velocity_warmup"].count == 1
         assert len(spy.sent["/mos_monitor/margin/min"]) == 2
         assert spy.last("/mos_monitor/margin/forward").data == pytest.approx(0.18, abs=1e-12)
@@ -416,7 +430,7 @@ def test_backward_clock_jump_resets_the_monitor(ros_context, profiles_file):
         clock = n.get_clock()
         clock.set_ros_time_override(Time(seconds=100.0, clock_type=clock.clock_type))
         good(n, 100 * S)
-        n._on_trial_start(trigger(100 * S, "large_backward"))
+        n._on_trial_start(header(100 * S, "large_backward"))
         clock.set_ros_time_override(Time(seconds=100.05, clock_type=clock.clock_type))
         assert n.monitor.resets == 0  # forward: nothing
         clock.set_ros_time_override(Time(seconds=100.0, clock_type=clock.clock_type))
