@@ -204,8 +204,6 @@ def test_small_backward_hof_negative_adjusted_positive(trials):
         assert hof < 0.0 <= nsh, source
         assert sh >= 0.0, source
         assert -0.06 < hof < -0.005 and 0.005 < nsh < 0.05, (source, hof, nsh)
-    summary = sim.trial_summary(trial, "measured")
-    assert summary.models["hof"].xi_min < 0 <= summary.models["nsh"].xi_min
 
 
 def test_large_trials_adjusted_margin_negative_before_the_step(trials):
@@ -217,10 +215,9 @@ def test_large_trials_adjusted_margin_negative_before_the_step(trials):
             assert nsh[window].min() < 0.0, (name, source)
             first_negative = trial.t[window][np.argmax(nsh[window] < 0)]
             assert first_negative < trial.step_onset_s - 0.1  # the prediction leads the step
-            summary = sim.trial_summary(trial, source)
-            at_step = summary.models["nsh"].xi_at_step
+            at_step = nsh[window][-1]          # the last sample at or before foot-off
             assert -0.12 < at_step < -0.03, (name, source, at_step)
-            assert summary.models["hof"].xi_at_step < at_step  # Hof is more negative
+            assert _margins(trial, "hof", source)[window][-1] < at_step  # Hof: more negative
 
 
 def test_frontal_trial_sways_sideways_only(trials):

@@ -1,0 +1,442 @@
+"""One simulated trial as motion capture records it, and sessions of trials back to back.
+
+What the recording holds (100 Hz by default; lab frame x forward, y left, z up; the platform
+frame parallel to it with its origin under the ankle): the CoM position with Gaussian noise
+and a velocity as a lab pipeline gives it (the backward difference low-pass filtered at 6 Hz,
+causal by default, or zero-phase as in the paper's offline processing); the platform's exact
+kinematics with small noise, on the mocap's ticks or at a rate and phase of its own; each
+message's receive (log) time; the trigger and the simulated step onset (the truth the step
+prediction is checked against). Reproducible: everything random comes from
+``numpy.random.SeedSequence([seed, trial_index, ...])``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from ..model import AXES, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles
+from .defaults import (
+    ARRIVAL_JITTER_S, COM_NOISE_M, DEFAULT_LEAD_S, DEFAULT_RATE_HZ, DEFAULT_TAIL_S,
+    EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M,
+    PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ,
+    VELOCITY_FILTERS, WARMUP_S, default_bounds, default_profiles_path, default_subject,
+)
+from .dynamics import ControllerParams, SteppingParams, _simulate_axis
+
+@dataclass
+class SimulatedTrial:
+    """One simulated trial: what the motion capture recorded and the simulated truth.
+
+    Arrays have one row per motion-capture sample (``n``); 3-vectors are lab x, y, z (m, m/s).
+    Per-axis truth arrays have columns in :data:`~mos_monitor.model.AXES` order
+    (sagittal, frontal), in the platform frame.
+
+    Attributes:
+        profile: the perturbation that was simulated (after any ``axis`` remapping).
+        profile_name: the name of the profile; the ``trial_start`` frame_id.
+        trigger_frame_id: what ``/trial_start`` carries as frame_id (the profile name, or ""
+            when the schedule was moved to another axis and no longer matches the named one).
+        seed, trial_index: where the randomness came from.
+        subject, bounds: the person and the static foot bounds used.
+        t: trial time of each sample, s (0 = trigger).
+        stamps_ns: epoch stamp of each sample, ns (int64).
+        trigger_ns: epoch stamp of the trigger, ns.
+        com_position, com_velocity: measured CoM in the lab frame (noisy / filtered), (n, 3).
+        platform_position, platform_velocity: measured platform origin, lab frame, (n, 3).
+        true_com_position, true_com_velocity: CoM relative to the platform origin, exact, (n, 2).
+        true_platform_position, true_platform_velocity: exact platform displacement from its
+            start and velocity, (n, 2).
+        platform_accel: the platform acceleration actually applied, (n, 2).
+        cop: true centre of pressure in the platform frame, (n, 2).
+        platform_stamps_ns: stamps of the ``/platform`` stream, ns (int64, m): the mocap's
+            ``stamps_ns`` unless the platform has its own rate or phase.
+        platform_stream_position, platform_stream_velocity: what ``/platform`` carries (lab
+            frame, noisy), (m, 3); equal to ``platform_position``/``platform_velocity`` when
+            the platform stream is on the mocap's ticks.
+        com_log_ns, platform_log_ns: when each message was logged (received), ns; after its
+            stamp by up to ``arrival_jitter``.
+        trigger_log_ns: when the trigger was logged, ns.
+        step_onset_s, step_onset_ns: foot-off of the step (trial time, epoch ns), or None.
+        step_axis, step_direction: the axis and sign (+1 forward/left) of the step, or None.
+        step_decision_s: when the state became unrecoverable, s, or None.
+        foot_contact_s: when the stepping foot landed, s, or None.
+        fell: the body passed ``fall_angle`` (should not happen with stepping enabled).
+    """
+
+    profile: PerturbationProfile
+    profile_name: str
+    trigger_frame_id: str
+    seed: int
+    trial_index: int
+    subject: Subject
+    bounds: dict[str, Bounds]
+    torque_model: str
+    velocity_filter: str
+    rate_hz: float
+    t: np.ndarray
+    stamps_ns: np.ndarray
+    trigger_ns: int
+    com_position: np.ndarray
+    com_velocity: np.ndarray
+    platform_position: np.ndarray
+    platform_velocity: np.ndarray
+    true_com_position: np.ndarray
+    true_com_velocity: np.ndarray
+    true_platform_position: np.ndarray
+    true_platform_velocity: np.ndarray
+    platform_accel: np.ndarray
+    cop: np.ndarray
+    platform_stamps_ns: np.ndarray
+    platform_stream_position: np.ndarray
+    platform_stream_velocity: np.ndarray
+    com_log_ns: np.ndarray
+    platform_log_ns: np.ndarray
+    trigger_log_ns: int
+    step_onset_s: Optional[float] = None
+    step_onset_ns: Optional[int] = None
+    step_axis: Optional[str] = None
+    step_direction: Optional[int] = None
+    step_decision_s: Optional[float] = None
+    foot_contact_s: Optional[float] = None
+    fell: bool = False
+
+    @property
+    def n(self) -> int:
+        return len(self.t)
+
+    @property
+    def stepped(self) -> bool:
+        return self.step_onset_s is not None
+
+    def measured_relative(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
+        """Measured CoM position and velocity relative to the platform on ``axis`` (m, m/s),
+        as the live node computes them (CoM minus platform, lab axis of ``axis``)."""
+        k = LAB_AXIS[axis]
+        return (self.com_position[:, k] - self.platform_position[:, k],
+                self.com_velocity[:, k] - self.platform_velocity[:, k])
+
+
+
+# A whole trial.
+
+
+def _resolve_profile(
+    profile: Union[str, PerturbationProfile],
+    profiles: Union[None, str, Path, Mapping[str, PerturbationProfile]],
+) -> PerturbationProfile:
+    if isinstance(profile, PerturbationProfile):
+        return profile
+    if profiles is None or isinstance(profiles, (str, Path)):
+        table = load_profiles(profiles if profiles is not None else default_profiles_path())
+    else:
+        table = dict(profiles)
+    if profile not in table:
+        raise ConfigurationError(
+            "profile", f"unknown profile {profile!r}; known profiles: {', '.join(sorted(table))}"
+        )
+    return table[profile]
+
+
+def _apply_axis(profile: PerturbationProfile, axis: Optional[str]) -> tuple[PerturbationProfile, bool]:
+    """The profile to simulate when ``axis`` is requested; True if it is the named profile."""
+    if axis is None:
+        return profile, True
+    if axis not in AXES:
+        raise ConfigurationError("axis", f"unknown axis {axis!r}; expected one of {AXES}")
+    moved = [a for a in AXES if not profile.axis(a).is_empty]
+    if moved == [axis]:
+        return profile, True
+    if not moved:
+        return profile, True
+    schedule = profile.axis(axis) if axis in moved else profile.axis(moved[0])
+    return PerturbationProfile(profile.name, {axis: schedule}, profile.description), False
+
+
+def _rate_steps(rate_hz: float) -> int:
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ConfigurationError("rate_hz", f"must be a positive number, got {rate_hz!r}")
+    steps = round(1.0 / (rate_hz * SIM_DT))
+    if steps < 1 or abs(steps * SIM_DT * rate_hz - 1.0) > 1e-9:
+        raise ConfigurationError(
+            "rate_hz", f"{rate_hz} Hz is not a whole number of {SIM_DT * 1e3:g} ms simulation "
+            "steps; use e.g. 50, 100, 200, 250, 500 or 1000 Hz")
+    return int(steps)
+
+
+def _lowpass_velocity(pos: np.ndarray, rate_hz: float, kind: str) -> np.ndarray:
+    """CoM velocity from noisy positions: 2nd-order Butterworth at 6 Hz on the derivative."""
+    from scipy import signal
+
+    b, a = signal.butter(2, VELOCITY_CUTOFF_HZ / (0.5 * rate_hz))
+    if kind == "causal":
+        deriv = np.empty_like(pos)
+        deriv[1:] = np.diff(pos, axis=0) * rate_hz
+        deriv[0] = deriv[1] if len(pos) > 1 else 0.0
+        zi = signal.lfilter_zi(b, a)
+        out = np.empty_like(pos)
+        for j in range(pos.shape[1]):
+            out[:, j], _ = signal.lfilter(b, a, deriv[:, j], zi=zi * deriv[0, j])
+        return out
+    if kind == "zero_phase":
+        deriv = np.gradient(pos, 1.0 / rate_hz, axis=0)
+        return signal.filtfilt(b, a, deriv, axis=0)
+    raise ConfigurationError(
+        "velocity_filter", f"unknown filter {kind!r}; expected one of {VELOCITY_FILTERS}")
+
+
+def simulate_trial(
+    profile: Union[str, PerturbationProfile],
+    *,
+    seed: int = 0,
+    trial_index: int = 0,
+    subject: Optional[Subject] = None,
+    bounds: Optional[Mapping[str, Bounds]] = None,
+    profiles: Union[None, str, Path, Mapping[str, PerturbationProfile]] = None,
+    axis: Optional[str] = None,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    lead: float = DEFAULT_LEAD_S,
+    tail: float = DEFAULT_TAIL_S,
+    duration: Optional[float] = None,
+    controller: Optional[ControllerParams] = None,
+    stepping: Optional[SteppingParams] = None,
+    torque_model: str = "shear",
+    velocity_filter: str = "causal",
+    com_noise: float = COM_NOISE_M,
+    platform_noise: tuple[float, float] = (PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS),
+    trigger_ns: int = TRIGGER_STAMP_NS,
+    lab_origin: Sequence[float] = LAB_PLATFORM_ORIGIN,
+    platform_rate_hz: Optional[float] = None,
+    platform_phase: float = 0.0,
+    arrival_jitter: float = ARRIVAL_JITTER_S,
+) -> SimulatedTrial:
+    """Simulate one perturbation trial (pure function of its arguments).
+
+    Args:
+        profile: a profile name from ``profiles`` (default: config/perturbations.yaml) or a
+            :class:`PerturbationProfile`.
+        seed: seed of all randomness (process noise, measurement noise); >= 0.
+        trial_index: index within a session; mixed into the seed.
+        subject: the person (default 1.75 m, 70 kg, Winter's tables).
+        bounds: static foot bounds per axis (default toe 0.20, heel −0.06, edges ±0.15 m).
+        profiles: profiles file or mapping used to resolve a profile name.
+        axis: simulate the perturbation on this axis (default: the axes the profile moves).
+            A profile that moves only the other axis is moved over; then the trial_start
+            frame_id is "" because the named profile no longer describes the trial.
+        rate_hz: motion-capture rate (a whole number of 1 ms steps per sample).
+        lead: recording before the trigger, s.
+        tail: recording after the profile's last acceleration, s.
+        duration: recording after the trigger, s (overrides ``tail``).
+        controller, stepping: the person's balance behaviour (defaults: see the classes).
+        torque_model: ``"shear"`` (exact foot moment balance) or ``"no_shear"`` (Eq. 3).
+        velocity_filter: ``"causal"`` or ``"zero_phase"`` (see the module docstring).
+        com_noise: CoM position noise, m; platform_noise: (position m, velocity m/s).
+        trigger_ns: epoch stamp of the trigger, ns.
+        lab_origin: lab position of the platform origin at the start, m.
+        platform_rate_hz: rate of the ``/platform`` stream, Hz (default: the mocap's, on the
+            same ticks). Any rate: the platform kinematics are exact at any instant.
+        platform_phase: offset of the platform's ticks from the mocap's, s (e.g. 0.00037:
+            the two drivers' stamps never coincide).
+        arrival_jitter: each CoM and platform message is logged up to this long after its
+            stamp, s (0: every message at its stamp, platform before CoM).
+
+    Raises:
+        ConfigurationError: an unknown profile, axis, model or filter, or a bad number.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigurationError("seed", f"must be a non-negative integer, got {seed!r}")
+    if torque_model not in TORQUE_MODELS:
+        raise ConfigurationError(
+            "torque_model", f"unknown {torque_model!r}; expected one of {TORQUE_MODELS}")
+    if velocity_filter not in VELOCITY_FILTERS:
+        raise ConfigurationError(
+            "velocity_filter", f"unknown {velocity_filter!r}; expected one of {VELOCITY_FILTERS}")
+    for name, value in (("lead", lead), ("tail", tail), ("arrival_jitter", arrival_jitter),
+                        ("platform_phase", abs(platform_phase))):
+        if not (value >= 0 and math.isfinite(value)):
+            raise ConfigurationError(name, f"must be a finite number >= 0, got {value!r}")
+    named = _resolve_profile(profile, profiles)
+    sim_profile, same = _apply_axis(named, axis)
+    subject = subject or default_subject()
+    bounds = dict(bounds) if bounds is not None else default_bounds()
+    for a in AXES:
+        if a not in bounds:
+            raise ConfigurationError(f"bos.{a}", "no bounds given")
+    ctrl = controller or ControllerParams()
+    step_params = stepping or SteppingParams()
+
+    every = _rate_steps(rate_hz)
+    period_ns = every * 1_000_000
+    end = sim_profile.end if sim_profile.end is not None else 0.0
+    t_last = float(duration) if duration is not None else end + tail
+    if not (t_last > 0 and math.isfinite(t_last)):
+        raise ConfigurationError("duration", f"must be a finite number > 0, got {duration!r}")
+    k_first = -int(round(lead * rate_hz))
+    k_last = int(math.floor(t_last * rate_hz + 1e-9))
+    n_rec = k_last - k_first + 1
+    n_warm = int(round(WARMUP_S * rate_hz))
+    n_total = n_warm + n_rec
+    n_steps = (n_total - 1) * every
+    t_start_ns = (k_first - n_warm) * period_ns
+    t_start = t_start_ns * 1e-9
+
+    ss = np.random.SeedSequence([int(seed), int(trial_index)])
+    rng_axes = [np.random.default_rng(s) for s in ss.spawn(len(AXES))]
+    rng_meas = np.random.default_rng(np.random.SeedSequence([int(seed), int(trial_index), 1]))
+
+    results = {}
+    accels = {}
+    for a, rng in zip(AXES, rng_axes):
+        results[a], accels[a] = _simulate_axis(
+            a, sim_profile.axis(a), subject, bounds[a], ctrl, step_params, torque_model,
+            t_start, n_steps, every, rng)
+
+    # Exact platform kinematics per axis from the applied (per-step constant) acceleration.
+    plat_x = np.zeros((n_total, 2))
+    plat_v = np.zeros((n_total, 2))
+    plat_a = np.zeros((n_total, 2))
+    dt = SIM_DT
+    for j, a in enumerate(AXES):
+        acc = accels[a]
+        v_steps = np.concatenate(([0.0], np.cumsum(acc) * dt))
+        x_steps = np.concatenate(([0.0], np.cumsum(v_steps[:-1] * dt + 0.5 * acc * dt * dt)))
+        plat_x[:, j] = x_steps[::every]
+        plat_v[:, j] = v_steps[::every]
+        plat_a[:, j] = np.concatenate((acc, [0.0]))[::every]
+
+    rel_x = np.stack([results[a].x for a in AXES], axis=1)
+    rel_v = np.stack([results[a].v for a in AXES], axis=1)
+    cop = np.stack([results[a].cop for a in AXES], axis=1)
+    z_rel = subject.ankle_height + subject.ell - results["sagittal"].z_drop \
+        - results["frontal"].z_drop
+
+    origin = np.asarray(lab_origin, dtype=float)
+    plat_lab = np.zeros((n_total, 3))
+    plat_lab[:, :2] = plat_x
+    plat_lab += origin
+    plat_vel_lab = np.zeros((n_total, 3))
+    plat_vel_lab[:, :2] = plat_v
+    com_lab = plat_lab.copy()
+    com_lab[:, 0] += rel_x[:, 0]
+    com_lab[:, 1] += rel_x[:, 1]
+    com_lab[:, 2] += z_rel
+
+    com_meas = com_lab + rng_meas.standard_normal((n_total, 3)) * com_noise
+    com_vel_meas = _lowpass_velocity(com_meas, rate_hz, velocity_filter)
+    plat_meas = plat_lab + rng_meas.standard_normal((n_total, 3)) * platform_noise[0]
+    plat_vel_meas = plat_vel_lab + rng_meas.standard_normal((n_total, 3)) * platform_noise[1]
+
+    rec = slice(n_warm, n_total)
+    ks = np.arange(k_first, k_last + 1, dtype=np.int64)
+    t = ks * (period_ns * 1e-9)
+    stamps = int(trigger_ns) + ks * period_ns
+
+    # The /platform stream: the mocap's samples, or its own rate and phase (exact kinematics).
+    phase_ns = int(round(platform_phase * 1e9))
+    if platform_rate_hz is None and phase_ns == 0:
+        p_stamps, p_pos, p_vel = stamps, plat_meas[rec], plat_vel_meas[rec]
+    else:
+        p_rate = rate_hz if platform_rate_hz is None else platform_rate_hz
+        if not (p_rate > 0 and math.isfinite(p_rate)):
+            raise ConfigurationError("platform_rate_hz",
+                                     f"must be a positive number, got {platform_rate_hz!r}")
+        p_period = 1e9 / p_rate
+        # one tick before the first CoM stamp and one after the last, so that both are
+        # bracketed
+        j = np.arange(-1, int(math.ceil((stamps[-1] - stamps[0]) / p_period)) + 2)
+        p_stamps = stamps[0] + phase_ns + np.round(j * p_period).astype(np.int64)
+        offset = p_stamps - int(trigger_ns) - t_start_ns       # ns since the first sim step
+        p_lab = np.zeros((len(p_stamps), 3))
+        p_vlab = np.zeros((len(p_stamps), 3))
+        for a_i, a in enumerate(AXES):
+            p_lab[:, a_i], p_vlab[:, a_i] = _platform_at(accels[a], offset)
+        p_lab += origin
+        rng_plat = np.random.default_rng(np.random.SeedSequence([int(seed), int(trial_index), 3]))
+        p_pos = p_lab + rng_plat.standard_normal(p_lab.shape) * platform_noise[0]
+        p_vel = p_vlab + rng_plat.standard_normal(p_vlab.shape) * platform_noise[1]
+    rng_arrival = np.random.default_rng(np.random.SeedSequence([int(seed), int(trial_index), 2]))
+    jitter_ns = int(round(arrival_jitter * 1e9))
+    com_log = stamps + rng_arrival.integers(0, jitter_ns + 1, len(stamps))
+    platform_log = p_stamps + rng_arrival.integers(0, jitter_ns + 1, len(p_stamps))
+    event_delay_ns = int(round(EVENT_LOG_DELAY_S * 1e9))
+
+    trial = SimulatedTrial(
+        profile=sim_profile, profile_name=named.name,
+        trigger_frame_id=named.name if same else "", seed=int(seed),
+        trial_index=int(trial_index), subject=subject, bounds=bounds,
+        torque_model=torque_model, velocity_filter=velocity_filter, rate_hz=float(rate_hz),
+        t=t, stamps_ns=stamps, trigger_ns=int(trigger_ns),
+        com_position=com_meas[rec], com_velocity=com_vel_meas[rec],
+        platform_position=plat_meas[rec], platform_velocity=plat_vel_meas[rec],
+        true_com_position=rel_x[rec], true_com_velocity=rel_v[rec],
+        true_platform_position=plat_x[rec], true_platform_velocity=plat_v[rec],
+        platform_accel=plat_a[rec], cop=cop[rec],
+        platform_stamps_ns=p_stamps, platform_stream_position=p_pos,
+        platform_stream_velocity=p_vel, com_log_ns=com_log, platform_log_ns=platform_log,
+        trigger_log_ns=int(trigger_ns) + event_delay_ns,
+        fell=any(r.fell for r in results.values()),
+    )
+    stepped = [(r.onset_k, a, r) for a, r in results.items() if r.onset_k is not None]
+    if stepped:
+        _, a, r = min(stepped, key=lambda item: item[0])
+        onset_ns_trial = t_start_ns + r.onset_k * 1_000_000
+        trial.step_onset_s = onset_ns_trial * 1e-9
+        trial.step_onset_ns = int(trigger_ns) + onset_ns_trial
+        trial.step_axis = a
+        trial.step_direction = r.step_direction
+        trial.step_decision_s = (t_start_ns + r.decision_k * 1_000_000) * 1e-9
+        trial.foot_contact_s = (t_start_ns + r.contact_k * 1_000_000) * 1e-9
+    return trial
+
+
+def _platform_at(accel: np.ndarray, offset_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact platform displacement and velocity on one axis at ``offset_ns`` after the first
+    simulation step, for the per-step constant accelerations ``accel`` (m/s², one per step)."""
+    dt = SIM_DT
+    v_steps = np.concatenate(([0.0], np.cumsum(accel) * dt))
+    x_steps = np.concatenate(([0.0], np.cumsum(v_steps[:-1] * dt + 0.5 * accel * dt * dt)))
+    step_ns = int(round(dt * 1e9))
+    k = np.clip(offset_ns // step_ns, 0, len(accel) - 1)
+    tau = (offset_ns - k * step_ns) * 1e-9
+    a = accel[k]
+    return x_steps[k] + v_steps[k] * tau + 0.5 * a * tau * tau, v_steps[k] + a * tau
+
+
+def simulate_session(
+    profile: Union[str, PerturbationProfile], *, repeat: int = 1, seed: int = 0, **kwargs,
+) -> list[SimulatedTrial]:
+    """``repeat`` trials of one profile back to back (for long bags and benchmarks).
+
+    Trial ``i`` uses ``SeedSequence([seed, i])``; its trigger comes one trial length after the
+    previous one (the recordings abut: the next trial's first sample is one sample period after
+    the previous trial's last), and the platform starts where the previous trial left it.
+    Other keyword arguments are those of :func:`simulate_trial`.
+    """
+    if isinstance(repeat, bool) or not isinstance(repeat, (int, np.integer)) or repeat < 1:
+        raise ConfigurationError("repeat", f"must be an integer >= 1, got {repeat!r}")
+    if "trial_index" in kwargs:
+        raise TypeError("simulate_session numbers the trials itself; do not pass trial_index")
+    trigger = int(kwargs.pop("trigger_ns", TRIGGER_STAMP_NS))
+    origin = np.asarray(kwargs.pop("lab_origin", LAB_PLATFORM_ORIGIN), dtype=float)
+    if not isinstance(profile, PerturbationProfile):
+        profile = _resolve_profile(profile, kwargs.get("profiles"))
+    trials = []
+    for i in range(int(repeat)):
+        trial = simulate_trial(profile, seed=seed, trial_index=i, trigger_ns=trigger,
+                               lab_origin=tuple(origin), **kwargs)
+        trials.append(trial)
+        period_ns = int(trial.stamps_ns[1] - trial.stamps_ns[0]) if trial.n > 1 else 10_000_000
+        trigger = int(trial.stamps_ns[-1]) + period_ns + (trial.trigger_ns - int(trial.stamps_ns[0]))
+        origin = origin.copy()
+        origin[:2] += trial.true_platform_position[-1]
+    return trials
+
+
+def perturbed_axes(profile: PerturbationProfile) -> tuple[str, ...]:
+    """The axes a profile moves (sagittal if it moves none)."""
+    axes = tuple(a for a in AXES if not profile.axis(a).is_empty)
+    return axes or ("sagittal",)
