@@ -38,9 +38,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
-import numpy as np
 
 from .model import MODELS, Bounds, ConfigurationError, MarginEvaluator, ModelMargins
+from .model.kinematics import onset_crossing_time
 from .model.perturbation import STATIONARY, PerturbationProfile
 from .pairing import EXTRAPOLATED, PlatformTrack
 from .settings import MonitorSettings
@@ -791,31 +791,3 @@ class Monitor:
 def _without_deadline(entry: tuple) -> tuple:
     stamp, _deadline, position, velocity, trial, evaluator = entry
     return stamp, position, velocity, trial, evaluator
-
-
-def onset_crossing_time(profile: PerturbationProfile, threshold: float,
-                        resolution: float = 1e-4) -> float:
-    """Trial time at which the planned platform speed first reaches ``threshold`` (m/s), s.
-
-    Used to place time zero when the onset is detected from platform motion: detected at
-    stamp T ⇒ trial start = T − this time.
-
-    Raises:
-        ConfigurationError: the profile never moves that fast.
-    """
-    start, end = profile.start, profile.end
-    if start is None:
-        raise ConfigurationError("profile", f"{profile.name!r} has no platform motion to detect")
-    t = np.arange(start, end + resolution, resolution)
-    speed2 = np.zeros_like(t)
-    for schedule in profile.axes.values():
-        a = schedule.accel(t)
-        v = np.concatenate(([0.0], np.cumsum((a[1:] + a[:-1]) * 0.5 * resolution)))
-        speed2 += v * v
-    hit = np.nonzero(speed2 >= threshold * threshold)[0]
-    if hit.size == 0:
-        raise ConfigurationError(
-            "onset.velocity_threshold",
-            f"profile {profile.name!r} never reaches {threshold} m/s; lower the threshold or "
-            "use onset.source 'trigger'")
-    return float(t[hit[0]])

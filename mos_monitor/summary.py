@@ -32,6 +32,7 @@ from typing import Iterable, Optional, Sequence
 import numpy as np
 
 from .model import MODELS, PerturbationProfile
+from .model.kinematics import peak_planned_velocity
 
 #: Seconds after the profile's last acceleration that the window still covers.
 POST_WINDOW_S = 1.0
@@ -39,54 +40,6 @@ POST_WINDOW_S = 1.0
 NEAREST_TOLERANCE_S = 0.05
 #: Column titles of the models, as in Table 4.
 MODEL_TITLES = {"hof": "Hof", "nsh": "NSh", "sh": "Sh"}
-
-
-def planned_velocity(profile: PerturbationProfile, t: np.ndarray) -> dict[str, np.ndarray]:
-    """Planned platform velocity per moving axis at trial times ``t`` (m/s), from rest at −∞.
-
-    Pulses are integrated exactly (velocity is piecewise linear); a sampled waveform is
-    integrated by the trapezoid rule on its own knots (exact for its linear interpolation).
-    """
-    t = np.asarray(t, dtype=float)
-    out = {}
-    for axis, schedule in profile.axes.items():
-        v = np.zeros_like(t)
-        for p in schedule.pulses:
-            v += p.accel * np.clip(t - p.start, 0.0, p.end - p.start)
-        w = schedule.waveform
-        if w is not None:
-            knots = np.asarray(w.times)
-            acc = np.asarray(w.accels)
-            cum = np.concatenate(([0.0], np.cumsum(np.diff(knots) * (acc[1:] + acc[:-1]) / 2)))
-            inside = np.clip(t, knots[0], knots[-1])
-            k = np.clip(np.searchsorted(knots, inside, side="right") - 1, 0, len(knots) - 2)
-            dt = inside - knots[k]
-            span = knots[k + 1] - knots[k]
-            slope = np.where(span > 0, (acc[k + 1] - acc[k]) / np.where(span > 0, span, 1.0), 0.0)
-            v += cum[k] + acc[k] * dt + 0.5 * slope * dt * dt
-        out[axis] = v
-    return out
-
-
-def peak_planned_velocity(profile: Optional[PerturbationProfile]
-                          ) -> tuple[Optional[float], Optional[float]]:
-    """(trial time, speed) of the largest planned platform speed; (None, None) if nothing moves.
-
-    Evaluated at every pulse boundary and waveform knot (where a piecewise-linear velocity has
-    its extremes) and on a 0.1 ms grid (for waveforms and two moving axes); the earliest
-    maximum wins.
-    """
-    if profile is None or profile.start is None:
-        return None, None
-    cands = [np.arange(profile.start, profile.end + 1e-4, 1e-4)]
-    for schedule in profile.axes.values():
-        cands.append(np.array([x for p in schedule.pulses for x in (p.start, p.end)]))
-        if schedule.waveform is not None:
-            cands.append(np.asarray(schedule.waveform.times))
-    t = np.unique(np.concatenate(cands))
-    speed = np.sqrt(sum(v * v for v in planned_velocity(profile, t).values()))
-    k = int(np.argmax(speed))
-    return float(t[k]), float(speed[k])
 
 
 @dataclass

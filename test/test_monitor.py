@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mos_monitor.model import Bounds, ConfigurationError, MarginEvaluator, MODELS
-from mos_monitor.monitor import FAULTS, Monitor, onset_crossing_time
+from mos_monitor.model import onset_crossing_time
+from mos_monitor.monitor import FAULTS, Monitor
 from mos_monitor.settings import build_settings
 
 BASE = 1_700_000_000_000_000_000

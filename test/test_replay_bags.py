@@ -21,7 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from mos_monitor import cdr
 from mos_monitor.model import load_profiles
-from mos_monitor.summary import planned_velocity
+from mos_monitor.model import planned_velocity
 
 REPO = Path(__file__).resolve().parents[1]
 TS = get_typestore(Stores.ROS2_JAZZY)

@@ -8,6 +8,9 @@ Inkol & Vallis (2019) adjusted dynamic margin of stability. Start with
 """
 
 from .errors import ConfigurationError
+from .kinematics import (
+    onset_crossing_time, peak_planned_velocity, planned_speed, planned_velocity,
+)
 from .margins import (
     AxisMargin, AxisMarginArrays, Bounds, MarginEvaluator, ModelMargins, axis_margins, bos, xcom,
 )
@@ -23,6 +26,7 @@ __all__ = [
     "AXES", "AxisMargin", "AxisMarginArrays", "AxisSchedule", "Bounds", "CompiledSchedule",
     "ConfigurationError", "G", "MODELS", "MarginEvaluator", "ModelMargins", "PendulumConstants",
     "PerturbationProfile", "Pulse", "STATIONARY", "SampledWaveform", "Subject", "all_constants",
-    "axis_margins", "bos", "com_trajectory", "load_profiles", "parse_profiles",
+    "axis_margins", "bos", "com_trajectory", "load_profiles", "onset_crossing_time",
+    "parse_profiles", "peak_planned_velocity", "planned_speed", "planned_velocity",
     "pulses_from_pairs", "xcom",
 ]

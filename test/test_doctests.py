@@ -1,0 +1,26 @@
+"""The examples in the model core's docstrings run and give what they show."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+
+import pytest
+
+import mos_monitor.model
+
+MODULES = sorted(m.name for m in pkgutil.iter_modules(mos_monitor.model.__path__,
+                                                      "mos_monitor.model."))
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_model_docstring_examples(name):
+    result = doctest.testmod(importlib.import_module(name),
+                             optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+    assert result.failed == 0
+
+
+def test_the_kinematics_have_examples():
+    from mos_monitor.model import kinematics
+    assert doctest.testmod(kinematics).attempted >= 4
