@@ -107,19 +107,28 @@ _MESSAGE_CLASSES = {FLOAT64: Float64, BOOL: Bool, POINT: PointStamped, POLYGON: 
 FAULT_LOG_PERIOD_S = 5.0
 
 
+def _raw_sender(pub) -> Callable[[bytes], None]:
+    """How to publish CDR bytes on ``pub``: its handle's ``publish_raw`` (rclpy's own call
+    under ``Publisher.publish``, without the per-call type checks: 2.2 against 3.7 µs), or
+    ``Publisher.publish`` where the handle has no such method."""
+    send = getattr(pub.handle, "publish_raw", None)
+    return send if callable(send) else pub.publish
+
+
 class Publications:
     """The node's publishers, one per topic of :func:`~mos_monitor.outputs.output_messages`,
-    and for each possible primary model the plan of one sample: (publisher, encoder) pairs.
+    and for each possible primary model the plan of one sample: (topic, encoder) pairs.
 
-    Messages go out as CDR bytes built by the encoders the replay's output bag uses too
-    (``Publisher.publish`` takes serialized bytes as they are: about half the cost of building
-    a message object, which matters at 26 topics per sample and 1 kHz).
+    Messages go out as CDR bytes built by the encoders the replay's output bag uses too (about
+    a fifth of the cost of building message objects, which matters at 26 topics per sample and
+    1 kHz). :attr:`sends` maps each topic to the function that publishes its bytes.
     """
 
     def __init__(self, node: Node, settings: MonitorSettings, qos: QoSProfile,
                  latched_qos: QoSProfile) -> None:
         self.node, self.qos, self.latched_qos = node, qos, latched_qos
         self.publishers: dict[str, Any] = {}
+        self.sends: dict[str, Callable[[bytes], None]] = {}
         self.plans: dict[int, tuple[Layout, list, list]] = {}
         self.rebuild(settings)
 
@@ -130,15 +139,15 @@ class Publications:
             layout = Layout(settings.axes, primary)
             plan, flags = [], []
             for msg in output_messages(settings, layout):
-                pub = self.publishers.get(msg.topic)
-                if pub is None:
+                if msg.topic not in self.publishers:
                     pub = self.node.create_publisher(
                         _MESSAGE_CLASSES[msg.msgtype], msg.topic,
                         self.latched_qos if msg.latched else self.qos)
                     self.publishers[msg.topic] = pub
-                plan.append((pub, encoder(msg)))
+                    self.sends[msg.topic] = _raw_sender(pub)
+                plan.append((msg.topic, encoder(msg)))
                 if msg.latched:
-                    flags.append(pub)
+                    flags.append(msg.topic)
             self.plans[primary] = (layout, plan, flags)
 
     def publish(self, sample: MonitorSample) -> None:
@@ -146,14 +155,15 @@ class Publications:
         layout, plan, _ = self.plans[sample.primary]
         vec = layout.build(sample)
         stamp = sample.stamp_ns
-        for pub, encode in plan:
-            pub.publish(encode(stamp, vec))
+        sends = self.sends
+        for topic, encode in plan:
+            sends[topic](encode(stamp, vec))
 
     def publish_flags(self, step: bool) -> None:
         """Every step_predicted topic (latched) set to ``step``."""
         data = cdr.encode_bool(step)
-        for pub in self.plans[0][2]:
-            pub.publish(data)
+        for topic in self.plans[0][2]:
+            self.sends[topic](data)
 
 
 def _guarded(method: Callable) -> Callable:
@@ -221,7 +231,7 @@ class MonitorNode(Node):
                               reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         axes = self.settings.axes
-        self._outputs = Publications(self, self.settings, out_qos, step_qos)
+        self.outputs = Publications(self, self.settings, out_qos, step_qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
         # Subscriptions, all raw (see INPUTS): com and platform sensor data (best effort)
@@ -301,7 +311,7 @@ class MonitorNode(Node):
         if bounds is not None:
             self.monitor.set_static_bounds(bounds)
             # a disabled axis's bounds are constants of ~/bos
-            self._outputs.rebuild(dataclasses.replace(self.settings, values=new))
+            self.outputs.rebuild(dataclasses.replace(self.settings, values=new))
         self._values = new
         if changes:
             self.get_logger().info("parameters changed: " + ", ".join(
@@ -436,12 +446,12 @@ class MonitorNode(Node):
 
     def _publish(self, sample: MonitorSample) -> None:
         """Every output topic for one computed CoM sample (the Monitor's ``emit``)."""
-        self._outputs.publish(sample)
+        self.outputs.publish(sample)
         self._last_step = sample.step[sample.primary]
 
     def _publish_steps(self, step: bool) -> None:
         self._last_step = step
-        self._outputs.publish_flags(step)
+        self.outputs.publish_flags(step)
 
     @_guarded
     def _on_diagnostics_timer(self) -> None:

@@ -51,11 +51,15 @@ class Spy:
 
     def __init__(self, node: MonitorNode) -> None:
         self.sent: dict[str, list] = {}
+        outputs = {pub.topic_name: name for name, pub in node.outputs.publishers.items()}
         for pub in node.publishers:
             topic = pub.topic_name
             if topic.startswith("/mos_monitor/") or topic == "/diagnostics":
                 self.sent[topic] = []
-                pub.publish = self._recorder(self.sent[topic], pub.msg_type)
+                record = self._recorder(self.sent[topic], pub.msg_type)
+                pub.publish = record
+                if topic in outputs:                # the outputs go out as raw bytes
+                    node.outputs.sends[outputs[topic]] = record
 
     @staticmethod
     def _recorder(store: list, msg_type):

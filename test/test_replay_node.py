@@ -62,12 +62,16 @@ def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
     node = node_module.MonitorNode(parameter_overrides=params)
     try:
         sent: dict[str, list] = {}
+        outputs = {pub.topic_name: name for name, pub in node.outputs.publishers.items()}
         for pub in node.publishers:
             topic = pub.topic_name
             if topic.startswith("/mos_monitor/"):
                 sent[topic] = []
-                pub.publish = (lambda store, t: lambda msg: store.append(snapshot(msg, t)))(
+                record = (lambda store, t: lambda msg: store.append(snapshot(msg, t)))(
                     sent[topic], pub.msg_type)
+                pub.publish = record
+                if topic in outputs:                # the outputs go out as raw bytes
+                    node.outputs.sends[outputs[topic]] = record
         subs = {s.topic_name: s for s in node.subscriptions}
         clock = [0]
         node.receive_clock = lambda: clock[0]       # receive time = log time, as in replay
