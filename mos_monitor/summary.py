@@ -10,7 +10,9 @@ every model (``hof`` = the paper's "Original", ``nsh``, ``sh``):
   no longer the one the margins are computed for). Without a profile (static BoS) the window is
   the whole trial.
 * **step predicted** yes/no: the model's (debounced) ``step_predicted`` flag was set at some
-  sample inside the window (i.e. ξmin < 0 there), and the first trial time it was.
+  sample inside the window (i.e. ξmin < 0 there), and the first trial time it was. A trial
+  with no computed sample inside its window (a recording cut off or salvaged, every sample
+  rejected) has **no data**: neither yes nor no (:attr:`TrialResult.has_data`).
 * **ξ at peak planned platform velocity**: ξmin of the CoM sample nearest to the instant of the
   largest planned platform speed (the paper evaluates small, no-step trials there, §3.3);
   empty when no sample lies within :data:`NEAREST_TOLERANCE_S` of it.
@@ -18,7 +20,8 @@ every model (``hof`` = the paper's "Original", ``nsh``, ``sh``):
   paper evaluates large, stepping trials at step initiation, §3.3); empty without a step.
 
 :func:`format_table` prints it like Table 4 (cm), plus mean ± SD per profile when a profile
-has several trials; :func:`write_csv` writes it in SI units (m, s), units in the column names.
+has several trials (over the trials with data only; ``n`` counts them); :func:`write_csv`
+writes it in SI units (m, s), units in the column names.
 """
 
 from __future__ import annotations
@@ -95,7 +98,7 @@ class ModelResult:
 
     xi_min: Optional[float] = None
     t_min: Optional[float] = None
-    step_predicted: bool = False
+    step_predicted: Optional[bool] = None     # None: no sample in the window (no data)
     t_step_predicted: Optional[float] = None
     xi_at_peak_velocity: Optional[float] = None
     xi_at_observed_step: Optional[float] = None
@@ -121,6 +124,13 @@ class TrialResult:
     t_observed_step: Optional[float]
     primary: str
     note: str = ""
+    window_samples: int = 0          # computed CoM samples inside [window_start, window_end]
+
+    @property
+    def has_data(self) -> bool:
+        """False when no computed sample lies inside the window: the trial's ξmin and step
+        verdicts are unknown ("no data"), not "no step"."""
+        return self.window_samples > 0
 
 
 class _Nearest:
@@ -187,6 +197,8 @@ class TrialTracker:
         self.t_min: list[Optional[float]] = [None] * n
         self.first_step: list[Optional[float]] = [None] * n
         self.samples = 0
+        self.first_t: Optional[float] = None
+        self.in_window = 0
         self.rejected = 0
         self.last: Optional[tuple[float, Sequence[float]]] = None
 
@@ -209,6 +221,8 @@ class TrialTracker:
         """One computed CoM sample: trial time and its vector (ξmin, step flag per model at
         ``min_index``/``step_index``). The vector is kept by reference, not copied."""
         self.samples += 1
+        if self.first_t is None:
+            self.first_t = t
         self.last = (t, vec)
         peak = self._peak
         if peak is not None and not peak.done:
@@ -218,6 +232,7 @@ class TrialTracker:
             step.offer(t, vec)
         if t < self.w0 or t > self.w1:
             return
+        self.in_window += 1
         lowest, t_min, first = self.min, self.t_min, self.first_step
         for k, (i, j) in enumerate(zip(self.min_index, self.step_index)):
             m = vec[i]
@@ -234,7 +249,8 @@ class TrialTracker:
             r = ModelResult()
             if self.t_min[k] is not None:
                 r.xi_min, r.t_min = self.min[k], self.t_min[k]
-            r.step_predicted = self.first_step[k] is not None
+            if self.in_window:
+                r.step_predicted = self.first_step[k] is not None
             r.t_step_predicted = self.first_step[k]
             i = self.min_index[k]
             r.xi_at_peak_velocity = self._peak.value(i) if self._peak is not None else None
@@ -248,7 +264,18 @@ class TrialTracker:
             reason = "end of trial"
         end = self.w1
         last_t = self.last[0] if self.last is not None else None
-        if last_t is not None and last_t < end:
+        note = self.note
+        if not self.in_window:
+            # nothing to judge the trial by: say so instead of "no step"
+            reason = "no data"
+            where = (f"its computed samples lie at {self.first_t:.3f} .. {last_t:.3f} s"
+                     if last_t is not None else f"none of its {self.rejected} CoM samples was computed"
+                     if self.rejected else "no CoM sample")
+            span = (f"in the window [{self.w0:g}, {self.w1:g}] s" if math.isfinite(self.w0)
+                    else "in the trial")
+            text = f"no data: no computed CoM sample {span} ({where})"
+            note = f"{text}; {note}" if note else text
+        elif last_t is not None and last_t < end:
             reason, end = "end of data", last_t
         return TrialResult(
             bag=self.bag, trial=self.index,
@@ -259,7 +286,7 @@ class TrialTracker:
             window_end_reason=reason, samples=self.samples, rejected=self.rejected,
             models=models, t_peak_velocity=self.t_peak, peak_velocity=self.v_peak,
             observed_step=self.t_step is not None, t_observed_step=self.t_step,
-            primary=self.primary, note=self.note)
+            primary=self.primary, note=note, window_samples=self.in_window)
 
 
 # -- output ---------------------------------------------------------------------------------------
@@ -267,7 +294,7 @@ class TrialTracker:
 def csv_columns() -> list[str]:
     """Columns of the summary CSV (SI units in the names)."""
     cols = ["bag", "trial", "profile", "primary_model", "trigger_stamp_ns", "window_start_s",
-            "window_end_s", "window_end", "samples", "rejected_com_samples"]
+            "window_end_s", "window_end", "samples", "window_samples", "rejected_com_samples"]
     for m in MODELS:
         cols += [f"{m}_xi_min_m", f"{m}_t_min_s", f"{m}_step_predicted",
                  f"{m}_t_step_predicted_s"]
@@ -283,17 +310,24 @@ def _num(x: Optional[float]) -> str:
     return "" if x is None else repr(float(x))
 
 
+def _flag(x: Optional[bool]) -> str:
+    """1 / 0, empty when unknown (no data: a CSV reader sees a missing value, not "no")."""
+    return "" if x is None else ("1" if x else "0")
+
+
 def csv_row(r: TrialResult) -> list[str]:
     row = [r.bag, str(r.trial), r.profile, r.primary, str(r.trigger_stamp_ns),
            _num(r.window_start), _num(r.window_end), r.window_end_reason, str(r.samples),
-           str(r.rejected)]
+           str(r.window_samples), str(r.rejected)]
     for m in MODELS:
         mr = r.models[m]
-        row += [_num(mr.xi_min), _num(mr.t_min), "1" if mr.step_predicted else "0",
+        row += [_num(mr.xi_min), _num(mr.t_min), _flag(mr.step_predicted),
                 _num(mr.t_step_predicted)]
     row += [_num(r.t_peak_velocity), _num(r.peak_velocity)]
     row += [_num(r.models[m].xi_at_peak_velocity) for m in MODELS]
-    row += ["1" if r.observed_step else "0", _num(r.t_observed_step)]
+    # no data and no step seen: the recording may have ended before the step
+    row += [_flag(r.observed_step if r.observed_step or r.has_data else None),
+            _num(r.t_observed_step)]
     row += [_num(r.models[m].xi_at_observed_step) for m in MODELS]
     row += [r.note]
     return row
@@ -315,6 +349,16 @@ def _yn(flag: bool) -> str:
     return "yes" if flag else "no"
 
 
+def _mean_sd(values: Sequence[float]) -> str:
+    """``mean ± SD`` in cm (13 characters); no SD for a single value."""
+    if not values:
+        return f"{'—':>13}"
+    mean = float(np.mean(values)) * 100
+    if len(values) == 1:
+        return f"{mean:>6.1f} ± {'—':<4}"
+    return f"{mean:>6.1f} ± {float(np.std(values, ddof=1)) * 100:<4.1f}"
+
+
 def format_table(results: Sequence[TrialResult]) -> str:
     """The trials as a Table-4-like text table (margins in cm)."""
     name_w = max([len(f"{r.bag} #{r.trial}") for r in results] + [12])
@@ -328,8 +372,10 @@ def format_table(results: Sequence[TrialResult]) -> str:
     for r in results:
         mins = " ".join(_cm(r.models[m].xi_min) for m in MODELS)
         peak = " ".join(_cm(r.models[m].xi_at_peak_velocity) for m in MODELS)
-        steps = " ".join(f"{_yn(r.models[m].step_predicted):>4}" for m in MODELS)
-        observed = f"{r.t_observed_step:.2f} s" if r.observed_step else "no"
+        steps = " ".join(f"{_yn(r.models[m].step_predicted):>4}" for m in MODELS) \
+            if r.has_data else f"{'no data':>14}"
+        observed = f"{r.t_observed_step:.2f} s" if r.observed_step else \
+            "no" if r.has_data else "—"
         lines.append(f"{r.bag + ' #' + str(r.trial):<{name_w}}  {(r.profile or '(static)'):<{prof_w}}"
                      f"  {mins}  {peak}  {steps}  {observed:>8}")
         if r.note:
@@ -343,19 +389,20 @@ def format_table(results: Sequence[TrialResult]) -> str:
         lines.append(f"{'mean ± SD':<{name_w}}  {'profile':<{prof_w}}  "
                      + "  ".join(f"{MODEL_TITLES[m]:>13}" for m in MODELS) + "   n")
         for prof, rs in multi.items():
-            cells = []
-            for m in MODELS:
-                vals = [r.models[m].xi_min for r in rs if r.models[m].xi_min is not None]
-                if vals:
-                    mean = float(np.mean(vals)) * 100
-                    sd = float(np.std(vals, ddof=1)) * 100 if len(vals) > 1 else 0.0
-                    cells.append(f"{mean:>6.1f} ± {sd:<4.1f}")
-                else:
-                    cells.append(f"{'—':>13}")
-            lines.append(f"{'':<{name_w}}  {prof:<{prof_w}}  " + "  ".join(cells) + f"  {len(rs):>2}")
+            # trials without data say nothing about the profile: not in the mean, nor in n
+            with_data = [r for r in rs if r.has_data]
+            cells = [_mean_sd([r.models[m].xi_min for r in with_data
+                               if r.models[m].xi_min is not None]) for m in MODELS]
+            left_out = len(rs) - len(with_data)
+            lines.append(f"{'':<{name_w}}  {prof:<{prof_w}}  " + "  ".join(cells)
+                         + f"  {len(with_data):>2}"
+                         + (f"  ({left_out} trial{'s' if left_out != 1 else ''} without data "
+                            "left out)" if left_out else ""))
     lines.append("")
     lines.append(f"ξmin: minimum margin over [first planned acceleration, last + {POST_WINDOW_S:g} s],"
                  " cut at an observed step (/sim/step);")
     lines.append("ξ at peak v: at the sample nearest to the peak planned platform velocity; "
-                 "step predicted: ξmin < 0 (debounced) in the window.")
+                 "step predicted: ξmin < 0 (debounced) in the window;")
+    lines.append("no data: no computed sample in the window (neither yes nor no; not in mean ± SD "
+                 "or n).")
     return "\n".join(lines)

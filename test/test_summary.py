@@ -1,0 +1,138 @@
+"""summary: a trial without a computed sample in its window is "no data" (neither yes nor no),
+in the table, the CSV and the mean ± SD rows, never a silent "no step"."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+import shutil
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from mos_monitor import replay
+from mos_monitor.bagread import open_bag
+from mos_monitor.model import MODELS, load_profiles
+from mos_monitor.summary import TrialTracker, format_table, write_csv
+
+from test_replay_bags import REPO, T0, TS, write_trial_bag
+
+PROFILE = load_profiles(REPO / "config" / "perturbations.yaml")["small_backward"]
+#: the summary window of PROFILE: [first acceleration, last + 1 s]
+W0, W1 = PROFILE.start, PROFILE.end + 1.0
+
+
+def tracked(index: int, times, margin: float = 0.05, step: bool = False, rejected: int = 0):
+    """A finished trial of PROFILE whose samples (at ``times``) all have ξmin = ``margin``."""
+    tracker = TrialTracker("b", index, T0, PROFILE, "nsh")
+    for t in times:
+        tracker.add(float(t), [margin, 1.0 if step else 0.0] * len(MODELS))
+    tracker.rejected = rejected
+    return tracker.finish()
+
+
+def mean_rows(table: str) -> list[str]:
+    """The mean ± SD rows of a summary table (not its heading)."""
+    return [x for x in table.splitlines() if re.search(r"\d ± ", x)]
+
+
+def csv_rows(results) -> list[dict]:
+    buf = io.StringIO()
+    write_csv(buf, results)
+    return list(csv.DictReader(io.StringIO(buf.getvalue())))
+
+
+def test_a_trial_cut_off_before_its_window_is_no_data():
+    res = tracked(1, np.arange(0.0, W0 - 0.5, 0.01))       # the recording ends before A0
+    assert res.samples > 0 and res.window_samples == 0 and not res.has_data
+    for m in MODELS:
+        assert res.models[m].step_predicted is None and res.models[m].xi_min is None
+    assert res.window_end_reason == "no data"
+    assert res.note.startswith(f"no data: no computed CoM sample in the window [{W0:g}, {W1:g}] s")
+    (row,) = csv_rows([res])
+    assert row["window_end"] == "no data" and row["window_samples"] == "0"
+    assert [row[f"{m}_step_predicted"] for m in MODELS] == ["", "", ""]    # not "0"
+    assert row["observed_step"] == ""                 # the step may have come after the cut
+    assert row["note"].startswith("no data")
+    line = next(x for x in format_table([res]).splitlines() if x.startswith("b #1"))
+    assert "no data" in line and not line.split("no data")[1].strip().startswith("no")
+    assert " yes " not in line and "   no   no   no" not in line
+
+
+def test_a_trial_whose_samples_were_all_rejected_is_no_data():
+    res = tracked(1, [], rejected=7)
+    assert not res.has_data
+    assert "none of its 7 CoM samples was computed" in res.note
+    assert [csv_rows([res])[0][f"{m}_step_predicted"] for m in MODELS] == ["", "", ""]
+
+
+def test_a_trial_with_data_still_says_yes_or_no():
+    calm = tracked(1, np.arange(0.0, 5.0, 0.01))
+    stepped = tracked(2, np.arange(0.0, 5.0, 0.01), margin=-0.01, step=True)
+    assert calm.has_data and calm.window_samples == 161            # [2.0, 3.6] at 100 Hz
+    assert all(calm.models[m].step_predicted is False for m in MODELS)
+    assert all(stepped.models[m].step_predicted is True for m in MODELS)
+    rows = csv_rows([calm, stepped])
+    assert [r["nsh_step_predicted"] for r in rows] == ["0", "1"]
+    assert [r["observed_step"] for r in rows] == ["0", "0"]
+    table = format_table([calm, stepped])
+    assert "  no   no   no" in table and " yes  yes  yes" in table and "no data" not in \
+        table.split("\n\n")[0]
+
+
+def test_mean_and_n_leave_out_trials_without_data():
+    results = [tracked(1, np.arange(0.0, 5.0, 0.01), margin=0.02),
+               tracked(2, np.arange(0.0, 5.0, 0.01), margin=0.04),
+               tracked(3, np.arange(0.0, 1.0, 0.01))]              # no data
+    table = format_table(results)
+    (row,) = mean_rows(table)
+    cells = row.split()
+    # per model "mean ± SD" in cm, then n: the two trials with data only
+    assert cells[1:4] == ["3.0", "±", "1.4"] and cells[10] == "2"
+    assert "(1 trial without data left out)" in row
+
+
+def test_a_single_trial_with_data_has_no_sd():
+    results = [tracked(1, np.arange(0.0, 5.0, 0.01), margin=0.02), tracked(2, [], rejected=3)]
+    (row,) = mean_rows(format_table(results))
+    assert row.split()[1:4] == ["2.0", "±", "—"] and row.split()[10] == "1"
+
+
+def test_replay_of_a_recording_stopped_after_a_trigger(tmp_path):
+    """The recorder stopped 1.5 s after the third trigger, before that trial's perturbation."""
+    full = write_trial_bag(tmp_path / "full", "small_backward", trials=3, trial_s=6.0)
+    end = T0 + int((1.0 + 2 * 6.0 + 1.5) * 1e9)
+    stopped = tmp_path / "in" / "stopped"
+    stopped.parent.mkdir()
+    with open_bag(full) as bag:
+        messages = [m for m in bag.messages() if m[2] <= end]
+    with Writer(stopped, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for topic, msgtype, t, raw in messages:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=TS)
+            writer.write(conns[topic], t, raw)
+    shutil.copytree(full, tmp_path / "in" / "full")
+    buf = io.StringIO()
+    code = replay.run([str(tmp_path / "in"), "-o", str(tmp_path / "out"), "--no-figure", "-q"],
+                      stdout=buf, stderr=buf)
+    assert code == 0, buf.getvalue()
+    with open(tmp_path / "out" / "stopped_summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["window_end"] for r in rows] == ["profile end + 1 s"] * 2 + ["no data"]
+    assert [r["nsh_step_predicted"] for r in rows][2] == ""
+    text = (tmp_path / "out" / "stopped_summary.txt").read_text()
+    assert "stopped #3" in text and "no data" in text
+    # the all-bags table: 6 trials of small_backward, 5 of them with data
+    (row,) = mean_rows((tmp_path / "out" / "summary.txt").read_text())
+    assert row.split()[10] == "5" and "1 trial without data left out" in row
+    assert "no data" in buf.getvalue()
+
+
+@pytest.mark.parametrize("flag, cell", [(None, ""), (False, "0"), (True, "1")])
+def test_flag_cells(flag, cell):
+    res = tracked(1, np.arange(0.0, 5.0, 0.01))
+    res.models["hof"].step_predicted = flag
+    assert csv_rows([res])[0]["hof_step_predicted"] == cell
