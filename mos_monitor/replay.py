@@ -23,7 +23,8 @@ and, for more than one bag, ``summary.csv`` / ``summary.txt`` over all of them.
 Exit codes: 0 ok; 2 usage or configuration error; 3 an input was damaged or cut off and was
 salvaged partially (outputs written for what was read); 4 an input is unusable (missing,
 empty, not a bag, a required topic missing or of the wrong type, no trigger, nothing
-computable); 5 an output exists (use ``--force``) or cannot be written; 1 an internal error
+computable); 5 an output exists (use ``--force``) or cannot be written, or another replay
+holds the output folder (:class:`OutputLock`); 1 an internal error
 (a bug: the traceback is printed); 130 interrupted. With several bags the highest code wins.
 
 Speed: the messages are read raw (:mod:`mos_monitor.bagread`), only the needed fields are
@@ -43,7 +44,9 @@ import collections
 import math
 import os
 import secrets
+import shlex
 import signal
+import socket
 import struct
 import sys
 import time
@@ -400,10 +403,25 @@ class AtomicFile:
 
     def commit(self) -> Path:
         self.f.close()
-        if self.path.exists() and not self.force:
+        if self.force:
+            os.replace(self.tmp, self.path)
+            return self.path
+        try:
+            # a hard link is created only if the name is free: unlike a check before a rename,
+            # nothing that appears meanwhile can be replaced
+            os.link(self.tmp, self.path)
+        except FileExistsError:
             self.abort()
-            raise OutputError(f"{self.path} appeared meanwhile; not overwriting it (use --force)")
-        os.replace(self.tmp, self.path)
+            raise OutputError(f"{self.path} appeared meanwhile; not overwriting it (use --force)"
+                              ) from None
+        except OSError:   # a file system without hard links: check, then rename
+            if self.path.exists():
+                self.abort()
+                raise OutputError(f"{self.path} appeared meanwhile; not overwriting it (use "
+                                  "--force)") from None
+            os.replace(self.tmp, self.path)
+            return self.path
+        os.unlink(self.tmp)
         return self.path
 
     def abort(self) -> None:
@@ -414,6 +432,73 @@ class AtomicFile:
                 self.tmp.unlink()
             except FileNotFoundError:
                 pass
+
+
+class OutputLock:
+    """One replay at a time per output folder: an exclusive ``flock`` on ``DIR/.replay.lock``.
+
+    A second replay into the same folder is refused at once (:class:`OutputError`, exit 5),
+    naming the run that holds it, instead of mixing outputs or replacing them between the other
+    run's check and its rename. The kernel releases the lock when its holder ends, however it
+    ends (even SIGKILL), so a stale lock file never blocks anything: only a held lock does.
+    The file holds a line about its holder (pid, host, start time, command line) and is removed
+    when the run ends.
+    """
+
+    NAME = ".replay.lock"
+
+    def __init__(self, directory: Path, command: Sequence[str]) -> None:
+        self.directory = directory
+        self.path = directory / self.NAME
+        self.command = list(command)
+        self.fd: Optional[int] = None
+
+    def acquire(self) -> "OutputLock":
+        try:
+            import fcntl
+        except ImportError:           # not a POSIX system: no lock
+            return self
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            while True:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
+                    os.close(fd)
+                    raise OutputError(
+                        f"{self.directory} is in use by another replay "
+                        f"({holder or 'it has not said which yet'}); not mixing outputs with it: "
+                        "wait until it ends, or choose another -o DIR") from None
+                try:
+                    # the previous holder removes the file as it ends: a lock taken on the
+                    # removed file is no lock; take the new one
+                    if os.path.samestat(os.fstat(fd), os.stat(self.path)):
+                        break
+                except FileNotFoundError:
+                    pass
+                os.close(fd)
+            started = time.strftime("%Y-%m-%d %H:%M:%S")
+            info = (f"pid {os.getpid()} on {socket.gethostname()}, started {started}: "
+                    f"{shlex.join([_PROG, *self.command])}")
+            os.ftruncate(fd, 0)
+            os.write(fd, info.encode() + b"\n")
+        except OSError as exc:
+            raise OutputError(f"{self.directory}: cannot use it as the output folder: "
+                              f"{exc.strerror or exc}") from None
+        self.fd = fd
+        return self
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        fd, self.fd = self.fd, None
+        try:
+            os.unlink(self.path)      # while still holding it: see acquire
+        except OSError:
+            pass
+        os.close(fd)
 
 
 def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps: np.ndarray,
@@ -1093,7 +1178,8 @@ def build_parser() -> argparse.ArgumentParser:
         "every model per CoM sample (CSV + output bag), a per-trial summary like Table 4 of "
         "Inkol & Vallis (2019), and a figure like its Fig. 2A."),
         epilog="Exit codes: 0 ok, 2 usage/configuration, 3 input salvaged partially, 4 input "
-               "unusable, 5 output exists or unwritable, 1 internal error, 130 interrupted. "
+               "unusable, 5 output exists or unwritable or the output folder is in use by another "
+               "replay, 1 internal error, 130 interrupted (Ctrl-C, SIGTERM). "
                "The node's own command line is accepted too: --ros-args --params-file F "
                "-r a:=b -p name:=value [--].")
     p.add_argument("bags", nargs="+", metavar="BAG",
@@ -1230,6 +1316,21 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
             "taken for inputs)")
         return EXIT_UNUSABLE
     stems = _unique_stems(bags)
+    try:
+        lock = OutputLock(out_dir, argv).acquire()
+    except OutputError as exc:
+        err(str(exc))
+        return EXIT_OUTPUT
+    try:
+        return _replay_all(args, bags, stems, out_dir, overrides, topics, stdout, stderr, err)
+    finally:
+        lock.release()
+
+
+def _replay_all(args: argparse.Namespace, bags: list[Path], stems: list[str], out_dir: Path,
+                overrides: dict, topics: dict, stdout, stderr, err: Callable[[str], None]
+                ) -> int:
+    """The bags into ``out_dir`` (whose lock this run holds); returns the exit code."""
     figure = not args.no_figure
     if not args.force:
         existing = [str(p) for stem in stems for p in output_paths(out_dir, stem, figure).values()
