@@ -25,7 +25,8 @@ salvaged partially (outputs written for what was read); 4 an input is unusable (
 empty, not a bag, a required topic missing or of the wrong type, no trigger, nothing
 computable); 5 an output exists (use ``--force``) or cannot be written, or another replay
 holds the output folder (:class:`OutputLock`); 1 an internal error
-(a bug: the traceback is printed); 130 interrupted. With several bags the highest code wins.
+(a bug: the traceback is printed); 130 interrupted (Ctrl-C, SIGTERM). With several bags the
+highest code wins.
 
 Speed: the messages are read raw (:mod:`mos_monitor.bagread`), only the needed fields are
 decoded (:mod:`mos_monitor.cdr`), each sample becomes one packed float64 vector; every 2048
@@ -401,8 +402,18 @@ class AtomicFile:
         except OSError as exc:
             raise OutputError(f"{path}: cannot write: {exc.strerror}") from None
 
+    def prepare(self) -> None:
+        """Write out what is buffered (where a full disk shows); nothing is renamed yet."""
+        if self.f.closed:
+            return
+        try:
+            self.f.close()
+        except OSError as exc:
+            self.abort()
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+
     def commit(self) -> Path:
-        self.f.close()
+        self.prepare()
         if self.force:
             os.replace(self.tmp, self.path)
             return self.path
@@ -427,11 +438,12 @@ class AtomicFile:
     def abort(self) -> None:
         try:
             self.f.close()
-        finally:
-            try:
-                self.tmp.unlink()
-            except FileNotFoundError:
-                pass
+        except OSError:               # its last bytes could not be written: it goes anyway
+            pass
+        try:
+            self.tmp.unlink()
+        except FileNotFoundError:
+            pass
 
 
 class OutputLock:
@@ -516,9 +528,75 @@ def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps:
     return "".join(out)
 
 
+# -- child processes ------------------------------------------------------------------------------
+#
+# The CSV writer and the figures run in forked children. They never print: Ctrl-C is the
+# parent's to handle (it then kills its children and removes their temporaries), SIGTERM ends a
+# child at once and quietly, and a child says how it ended through a pipe, which the parent
+# turns into one line (:func:`_child_outcome`).
+
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _start_child(process) -> None:
+    """Start a forked child with SIGINT and SIGTERM blocked, so that neither reaches the child
+    before it has set its own handlers (:func:`_child_signals`); the parent gets any that came
+    meanwhile as soon as the child has started."""
+    if not hasattr(signal, "pthread_sigmask"):
+        process.start()
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        process.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _child_signals() -> None:
+    """First thing in a forked child: ignore Ctrl-C, die quietly on SIGTERM (not the parent's
+    handler, which it inherited)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+
+
+def _failure(exc: BaseException) -> tuple:
+    """A child's failure as plain data: a write error (disk full, permissions) or a bug."""
+    if isinstance(exc, OSError):
+        return ("oserror", exc.strerror or str(exc))
+    return ("bug", "".join(traceback.format_exception(exc)))
+
+
+class ChildError(RuntimeError):
+    """A bug in a child process (exit 1); the message holds the child's traceback."""
+
+
+def _child_outcome(status: Optional[tuple], exitcode: Optional[int], what: str, path: Path
+                   ) -> None:
+    """Raise for a child that did not end well: :class:`OutputError` for a write error or a
+    child killed, KeyboardInterrupt for one stopped by SIGINT/SIGTERM (the run is being
+    stopped), :class:`ChildError` for a bug."""
+    if status is not None and status[0] == "ok":
+        return
+    if status is not None and status[0] == "oserror":
+        raise OutputError(f"{path}: cannot write the {what}: {status[1]}")
+    if status is not None:
+        raise ChildError(f"the {what} process failed:\n{status[1]}")
+    if exitcode is not None and -exitcode in _STOP_SIGNALS:
+        # stopped with the rest of its process group: the run is being stopped (and the
+        # parent's own signal, still to come, must not cut its cleanup short)
+        _STOP.stopping()
+        raise Terminated if -exitcode == signal.SIGTERM else KeyboardInterrupt
+    how = (f"was killed by {signal.Signals(-exitcode).name}" if exitcode is not None
+           and exitcode < 0 else f"ended unexpectedly (exit code {exitcode})")
+    raise OutputError(f"{path}: the {what} process {how}; the {what} was not written")
+
+
 def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial: str,
                columns: list[int]) -> None:
     """The CSV formatter process: batches in, lines to ``path``; says 'ok' or the error."""
+    _child_signals()
     # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
     # sees end-of-file (and the child ends) if the parent dies without saying goodbye
     parent_end.close()
@@ -530,12 +608,15 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
                 if item is None:
                     break
                 f.write(format_csv_rows(fmt, fmt_no_trial, columns, *item))
-        conn.send(("ok", ""))
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent
-        try:
-            conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        except Exception:
-            pass
+        status = ("ok",)
+    except EOFError:              # the parent is gone: nobody to tell
+        return
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, never printed here
+        status = _failure(exc)
+    try:
+        conn.send(status)
+    except OSError:
+        pass
 
 
 class CsvSink:
@@ -564,7 +645,7 @@ class CsvSink:
                 self.child = ctx.Process(target=_csv_child, daemon=True, args=(
                     child, parent, str(self.file.tmp), header, self.fmt, self.fmt_no_trial,
                     list(range(len(self.columns)))))
-                self.child.start()
+                _start_child(self.child)
                 child.close()
                 self.conn = parent
         if self.child is None:
@@ -584,8 +665,8 @@ class CsvSink:
     def _finish(self) -> None:
         if self.child is None:
             return
-        child, conn, self.child, self.conn = self.child, self.conn, None, None
-        status = ("error", "the CSV writer process ended unexpectedly")
+        child, conn = self.child, self.conn
+        status = None
         try:
             conn.send(None)
         except (BrokenPipeError, EOFError, OSError):
@@ -595,12 +676,17 @@ class CsvSink:
         except (EOFError, OSError):
             pass
         child.join()
+        self.child = self.conn = None
         conn.close()
-        if status[0] != "ok":
-            raise OutputError(f"{self.file.path}: cannot write the CSV: {status[1]}")
+        _child_outcome(status, child.exitcode, "CSV", self.file.path)
+
+    def prepare(self) -> None:
+        """Every row written (the child has ended well); nothing is renamed yet."""
+        self._finish()
+        self.file.prepare()
 
     def commit(self) -> Path:
-        self._finish()
+        self.prepare()
         return self.file.commit()
 
     def abort(self) -> None:
@@ -608,6 +694,7 @@ class CsvSink:
             self.child.kill()
             self.child.join()
             self.child = None
+            self.conn.close()
         self.file.abort()
 
 
@@ -826,6 +913,12 @@ def _replay(job: Job, result: BagResult) -> None:
             _rewrite_summaries(writers, result.trials)
         outputs = []
         try:
+            # first every output complete (children done, buffers written: where a full disk
+            # or a failed child shows), then the renames, so that a bag's outputs are put in
+            # place together or not at all (the output bag writes its last bytes as it closes)
+            for w in writers:
+                if not isinstance(w, OutputBag):
+                    w.prepare()
             for w in writers:
                 outputs.append(w.close() if isinstance(w, OutputBag) else w.commit())
         except BaseException:
@@ -864,19 +957,84 @@ def _rewrite_summaries(writers: list, trials: list[TrialResult]) -> None:
             w.f.write(format_table(trials) + "\n")
 
 
-def _render(fig: "_Figure", path: Path, res: TrialResult, stem: str):
-    """Draw a figure in a forked child process, so that matplotlib runs on the other core
-    while the bag streams on; returns the process (join it), or None if it was drawn here
-    (no fork on this platform, or inside a --jobs worker, which may not have children)."""
-    import multiprocessing
-    if "fork" in multiprocessing.get_all_start_methods() and \
-            not multiprocessing.current_process().daemon:
-        child = multiprocessing.get_context("fork").Process(
-            target=fig.render, args=(path, res, stem), daemon=True)
-        child.start()
-        return child
-    fig.render(path, res, stem)
-    return None
+def _figure_child(conn, fig: "_Figure", path: Path, res: TrialResult, stem: str) -> None:
+    """A figure process: draws one figure into ``path``, says 'ok' or the error."""
+    _child_signals()
+    try:
+        fig.render(path, res, stem)
+        status = ("ok",)
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, never printed here
+        status = _failure(exc)
+    try:
+        conn.send(status)
+    except OSError:
+        pass
+
+
+class FigureOutput:
+    """One figure PNG, drawn under a temporary name and committed like an :class:`AtomicFile`.
+
+    Where a child process can be forked it is drawn there, so that matplotlib runs on the other
+    core while the bag streams on; otherwise (no fork, or inside a --jobs worker, which may not
+    have children) here. A write error is an :class:`OutputError` naming the figure.
+    """
+
+    def __init__(self, path: Path, *, force: bool) -> None:
+        self.file = AtomicFile(path, force=force, binary=True)
+        self.file.f.close()
+        self.path = path
+        self.child = None
+        self.conn = None
+
+    @property
+    def running(self) -> bool:
+        return self.child is not None and self.child.exitcode is None
+
+    def draw(self, fig: "_Figure", res: TrialResult, stem: str) -> None:
+        import multiprocessing
+        if "fork" in multiprocessing.get_all_start_methods() and \
+                not multiprocessing.current_process().daemon:
+            ctx = multiprocessing.get_context("fork")
+            self.conn, sender = ctx.Pipe(duplex=False)
+            self.child = ctx.Process(target=_figure_child, daemon=True,
+                                     args=(sender, fig, self.file.tmp, res, stem))
+            _start_child(self.child)
+            sender.close()
+            return
+        try:
+            fig.render(self.file.tmp, res, stem)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write the figure: "
+                              f"{exc.strerror or exc}") from None
+
+    def wait(self) -> None:
+        """Wait until the figure is drawn; raise if it could not be."""
+        if self.child is None:
+            return
+        try:
+            status = self.conn.recv()
+        except (EOFError, OSError):
+            status = None           # ended without a word: killed
+        self.child.join()
+        child, self.child = self.child, None
+        self.conn.close()
+        _child_outcome(status, child.exitcode, "figure", self.path)
+
+    def prepare(self) -> None:
+        self.wait()
+
+    def commit(self) -> Path:
+        self.wait()
+        return self.file.commit()
+
+    def abort(self) -> None:
+        if self.child is not None:
+            # first the child, then its file: a child still drawing would write it again
+            self.child.kill()
+            self.child.join()
+            self.child = None
+            self.conn.close()
+        self.file.abort()
 
 
 def _fault_text(monitor: Monitor) -> str:
@@ -955,7 +1113,7 @@ class _Run:
         self.steps: list[int] = []
         self.last_trigger: Optional[tuple[str, int]] = None
         self.lines: list[str] = []
-        self.figures: list[tuple[str, Any]] = []
+        self.figures: list[FigureOutput] = []
         self.results: list[TrialResult] = []
         self.samples = self.computed = 0
         self.undecodable: dict[str, int] = collections.Counter()
@@ -1010,13 +1168,13 @@ class _Run:
             return
         name = f"{self.job.stem}.png" if res.trial == 1 else \
             f"{self.job.stem}_trial{res.trial}.png"
-        af = AtomicFile(self.out_dir / name, force=self.job.force, binary=True)
-        self.writers.append(af)
-        af.f.close()
-        running = [c for _, c in self.figures if c is not None and c.exitcode is None]
+        out = FigureOutput(self.out_dir / name, force=self.job.force)
+        self.writers.append(out)
+        running = [f for f in self.figures if f.running]
         if len(running) >= MAX_FIGURE_CHILDREN:     # bounded: wait for the oldest
-            running[0].join()
-        self.figures.append((name, _render(fig, af.tmp, res, self.job.stem)))
+            running[0].wait()
+        out.draw(fig, res, self.job.stem)
+        self.figures.append(out)
 
     # -- samples --------------------------------------------------------------------------------
 
@@ -1157,12 +1315,8 @@ class _Run:
         while self.open:
             self._finish(self.open.pop(0))
         self.flush_batch()
-        for name, child in self.figures:
-            if child is not None:
-                child.join()
-                if child.exitcode != 0:
-                    raise OutputError(f"{self.out_dir / name}: drawing the figure failed (exit "
-                                      f"code {child.exitcode})")
+        for fig in self.figures:
+            fig.wait()
 
 
 # -- the command line -----------------------------------------------------------------------------
@@ -1353,7 +1507,22 @@ def _replay_all(args: argparse.Namespace, bags: list[Path], stems: list[str], ou
             import multiprocessing
             ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux")
                                               else "spawn")
-            with ctx.Pool(min(args.jobs, len(jobs)), initializer=_worker_init) as pool:
+            # the workers start with SIGINT and SIGTERM blocked, until _worker_init has set
+            # their own handlers (the pool's threads keep them blocked too: Python handles
+            # signals in the main thread only)
+            blocked = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS) \
+                if hasattr(signal, "pthread_sigmask") else None
+
+            def unblock() -> None:      # inside the with: a signal now ends the pool too
+                if blocked is not None:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+            try:
+                pool = ctx.Pool(min(args.jobs, len(jobs)), initializer=_worker_init)
+            except BaseException:
+                unblock()
+                raise
+            with pool:
+                unblock()
                 for res in pool.imap(replay_bag, jobs):     # input order, whatever finishes first
                     _print_result(res, args.quiet, stdout, stderr)
                     results.append(res)
@@ -1362,11 +1531,12 @@ def _replay_all(args: argparse.Namespace, bags: list[Path], stems: list[str], ou
                 res = replay_bag(job)
                 _print_result(res, args.quiet, stdout, stderr)
                 results.append(res)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         # serial bags clean up after themselves; --jobs workers are killed by the pool, so
         # their temporary files are removed here
+        _STOP.stopping()
         _remove_temporaries(out_dir, stems)
-        err("interrupted; outputs of unfinished bags were discarded")
+        err(f"{_stopped(exc)}; outputs of unfinished bags were discarded")
         return EXIT_INTERRUPTED
     trials = [t for r in results for t in r.trials]
     code = max((r.code for r in results), default=EXIT_OK)
@@ -1404,8 +1574,7 @@ def _print_result(res: BagResult, quiet: bool, stdout, stderr) -> None:
 def _worker_init() -> None:
     """--jobs workers: Ctrl-C is the parent's to handle; SIGTERM (the pool ending them) kills
     them quietly, and the parent removes what they left (:func:`_remove_temporaries`)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _child_signals()
 
 
 def _remove_temporaries(out_dir: Path, stems: Sequence[str]) -> None:
@@ -1421,26 +1590,66 @@ def _remove_temporaries(out_dir: Path, stems: Sequence[str]) -> None:
                 tmp.unlink(missing_ok=True)
 
 
-def _terminate(signum, frame) -> None:
-    """SIGTERM behaves like Ctrl-C: unfinished outputs are discarded, temporary files removed
-    (forked --jobs workers inherit this handler, so they clean up too)."""
-    raise KeyboardInterrupt
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: handled like Ctrl-C (exit 130), and said so."""
+
+
+class _StopSignals:
+    """The handler of SIGINT and SIGTERM in the replay's main process (installed by
+    :func:`main`): the first one raises (KeyboardInterrupt, :class:`Terminated`), so that
+    unfinished outputs are discarded on the way out; later ones are ignored, so that this
+    cleanup (kill the children, remove the temporaries: bounded) is not cut short and leaves
+    nothing behind. Children set their own handlers (:func:`_child_signals`,
+    :func:`_worker_init`)."""
+
+    def __init__(self) -> None:
+        self.signum: Optional[int] = None
+
+    def __call__(self, signum, frame) -> None:
+        if self.signum is not None:
+            return
+        self.signum = signum
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+    def stopping(self) -> None:
+        """The run is stopping (for whatever reason): ignore the signals still to come."""
+        if self.signum is None:
+            self.signum = 0
+
+    def install(self) -> tuple:
+        """Install; returns the previous handlers (for :meth:`restore`)."""
+        self.signum = None
+        return signal.signal(signal.SIGINT, self), signal.signal(signal.SIGTERM, self)
+
+    @staticmethod
+    def restore(previous: tuple) -> None:
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGTERM, previous[1])
+
+
+_STOP = _StopSignals()
+
+
+def _stopped(exc: BaseException) -> str:
+    return "stopped by SIGTERM" if isinstance(exc, Terminated) else "interrupted"
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console entry point ``replay``."""
     args = list(sys.argv[1:] if argv is None else argv)
-    signal.signal(signal.SIGTERM, _terminate)
+    previous = _STOP.install()
     try:
         return run(args)
-    except KeyboardInterrupt:
-        print(f"{_PROG}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"{_PROG}: {_stopped(exc)}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception:  # a bug, not a user error: say so, with the traceback
         print(f"{_PROG}: internal error (please report it with the traceback below)",
               file=sys.stderr)
         traceback.print_exc()
         return EXIT_INTERNAL
+    finally:
+        _STOP.restore(previous)
 
 
 if __name__ == "__main__":

@@ -280,28 +280,6 @@ def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
         assert summary.statistics.message_start_time <= min(stamps)
 
 
-def test_sigterm_with_jobs_leaves_no_temporary_files(tmp_path):
-    import shutil
-    import signal
-    import time
-    for k in range(12):
-        shutil.copytree(sample_bags() / "small_backward", tmp_path / "in" / f"b{k:02d}")
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen([sys.executable, "-m", "mos_monitor.replay", str(tmp_path / "in"),
-                             "-o", str(tmp_path / "out"), "-j", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    for line in proc.stdout:                  # wait until the first bag is written
-        if line.startswith("  wrote"):
-            break
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode in (130, 0), err
-    assert "Traceback" not in err
-    leftovers = [p.name for p in (tmp_path / "out").iterdir() if ".tmp-" in p.name]
-    assert leftovers == []
-
-
 def test_a_failing_commit_leaves_no_temporary_files(tmp_path, monkeypatch):
     """An output that cannot be put in place at the end (it appeared meanwhile, the disk
     filled): exit 5, and nothing half-done is left under a temporary name."""

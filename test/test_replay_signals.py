@@ -1,0 +1,210 @@
+"""replay stopped by Ctrl-C or SIGTERM, or hitting a full disk: one line from the main process,
+the documented exit code (130, 5), no traceback from any process (the CSV writer and figure
+children included), no child left running and nothing left in the output folder."""
+
+from __future__ import annotations
+
+import errno
+import io
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mos_monitor import figure, replay
+
+from test_replay_bags import REPO, write_trial_bag
+
+#: replay.main in a child process whose figure child or CSV writer child (``sys.argv[1]``)
+#: says so on stdout and then blocks, so that a signal reliably finds it at work; for ``worker``
+#: the same in a --jobs worker, before it closes its output bag
+HOLD = r"""
+import os, sys, time
+from mos_monitor import figure, replay
+where, argv = sys.argv[1], sys.argv[2:]
+main_pid = os.getpid()
+
+def hold():
+    print("holding", flush=True)
+    time.sleep(600)
+
+if where == "figure":
+    figure.render = lambda path, **kw: hold()
+elif where == "csv":
+    original = replay.format_csv_rows
+    def format_csv_rows(*args):
+        if os.getpid() != main_pid:
+            hold()
+        return original(*args)
+    replay.format_csv_rows = format_csv_rows
+else:
+    original = replay.OutputBag.close
+    def close(self):
+        hold()
+        return original(self)
+    replay.OutputBag.close = close
+sys.exit(replay.main(argv))
+"""
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    return write_trial_bag(tmp_path_factory.mktemp("signals") / "trial", "large_backward",
+                           trial_s=5.0)
+
+
+def held(where: str, *args) -> subprocess.Popen:
+    """replay in a process group of its own, returned once its ``where`` is at work."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen([sys.executable, "-c", HOLD, where, *map(str, args)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    for line in proc.stdout:
+        if line.strip() == "holding":
+            return proc
+    raise AssertionError(f"replay ended before holding: {proc.wait()} {proc.stderr.read()}")
+
+
+def group_is_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("where", ["figure", "csv"])
+@pytest.mark.parametrize("sig, to_group, said", [
+    (signal.SIGINT, True, "interrupted"),             # Ctrl-C in a terminal: the whole group
+    (signal.SIGTERM, True, "stopped by SIGTERM"),     # systemd, a job scheduler
+    (signal.SIGTERM, False, "stopped by SIGTERM"),    # kill PID
+])
+def test_stopped_while_a_child_is_at_work(bag, tmp_path, where, sig, to_group, said):
+    out = tmp_path / "out"
+    proc = held(where, bag, "-o", out)
+    try:
+        if to_group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if not group_is_gone(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("a process of the replay was still running after it ended")
+    assert proc.returncode == replay.EXIT_INTERRUPTED, err
+    assert err == f"replay: {said}; outputs of unfinished bags were discarded\n"
+    assert list(out.iterdir()) == []          # no output, no temporary, no lock
+
+
+def test_sigterm_with_jobs_stops_the_workers_and_leaves_nothing(tmp_path):
+    bags = [write_trial_bag(tmp_path / "in" / f"b{k}", "small_backward", trial_s=3.0)
+            for k in range(2)]
+    out = tmp_path / "out"
+    proc = held("worker", *bags, "-o", out, "--no-figure", "-j", "2")
+    try:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if not group_is_gone(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("a process of the replay was still running after it ended")
+    assert proc.returncode == replay.EXIT_INTERRUPTED, err
+    assert err == "replay: stopped by SIGTERM; outputs of unfinished bags were discarded\n"
+    assert list(out.iterdir()) == []
+
+
+# -- a full disk ----------------------------------------------------------------------------------
+
+def run(*args) -> tuple[int, str]:
+    buf = io.StringIO()
+    code = replay.run([str(a) for a in args], stdout=buf, stderr=buf)
+    return code, buf.getvalue()
+
+
+def full_disk_for(monkeypatch, suffix: str) -> None:
+    """Every file the replay opens whose temporary name has ``.<suffix>.tmp-`` is /dev/full:
+    its writes fail with ENOSPC, as on a full disk (in forked children too)."""
+    import builtins
+
+    def fake_open(path, *args, **kw):
+        if f".{suffix}.tmp-" in str(path):
+            path = "/dev/full"
+        return builtins.open(path, *args, **kw)
+    monkeypatch.setattr(replay, "open", fake_open, raising=False)
+
+
+def outputs_left(out: Path) -> list[str]:
+    return sorted(p.name for p in out.iterdir()) if out.exists() else []
+
+
+def test_disk_full_in_the_csv_writer_child(bag, tmp_path, monkeypatch, capfd):
+    full_disk_for(monkeypatch, "csv")
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    err = capfd.readouterr()
+    assert code == replay.EXIT_OUTPUT, text
+    assert f"{tmp_path / 'out' / 'trial.csv'}: cannot write the CSV: No space left on device" \
+        in text
+    assert "Traceback" not in text + err.out + err.err
+    assert outputs_left(tmp_path / "out") == []
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_disk_full_in_the_figure(bag, tmp_path, monkeypatch, capfd, parallel):
+    """The figure child (or, inside --jobs workers, the worker itself) writes onto a full
+    disk: matplotlib's own write fails."""
+    real = figure.render
+    monkeypatch.setattr(figure, "render",
+                        lambda path, **kw: real(Path("/dev/full"), **kw))
+    if not parallel:       # as in a --jobs worker: no children, drawn in the process
+        monkeypatch.setattr("multiprocessing.current_process", lambda: type(
+            "Daemon", (), {"daemon": True})())
+    code, text = run(bag, "-o", tmp_path / "out")
+    err = capfd.readouterr()
+    assert code == replay.EXIT_OUTPUT, text
+    assert f"{tmp_path / 'out' / 'trial.png'}: cannot write the figure: No space left on " \
+        "device" in text
+    assert "Traceback" not in text + err.out + err.err
+    assert outputs_left(tmp_path / "out") == []
+
+
+def test_disk_full_for_the_summary(bag, tmp_path, monkeypatch, capfd):
+    full_disk_for(monkeypatch, "trial_summary.txt")
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    err = capfd.readouterr()
+    assert code == replay.EXIT_OUTPUT, text
+    assert f"{tmp_path / 'out' / 'trial_summary.txt'}: cannot write: No space left on device" \
+        in text
+    assert "Traceback" not in text + err.out + err.err
+    # the outputs committed before it are complete files and stay; no temporary is left
+    assert not [n for n in outputs_left(tmp_path / "out") if ".tmp-" in n or n.startswith(".")]
+
+
+def test_a_bug_in_a_child_is_an_internal_error_with_its_traceback(bag, tmp_path, monkeypatch,
+                                                                    capfd):
+    def broken(path, **kw):
+        raise ValueError("a bug in the figure code")
+    monkeypatch.setattr(figure, "render", broken)
+    code = replay.main([str(bag), "-o", str(tmp_path / "out")])
+    err = capfd.readouterr().err
+    assert code == replay.EXIT_INTERNAL
+    assert "internal error" in err and "the figure process failed" in err
+    assert "ValueError: a bug in the figure code" in err
+    assert outputs_left(tmp_path / "out") == []
+
+
+def test_child_outcomes():
+    where = Path("out/x.csv")
+    replay._child_outcome(("ok",), 0, "CSV", where)
+    with pytest.raises(replay.OutputError, match=r"x.csv: cannot write the CSV: No space"):
+        replay._child_outcome(replay._failure(OSError(errno.ENOSPC, "No space left on device")),
+                              0, "CSV", where)
+    with pytest.raises(replay.OutputError, match="the CSV process was killed by SIGKILL"):
+        replay._child_outcome(None, -signal.SIGKILL, "CSV", where)
+    with pytest.raises(replay.OutputError, match=r"ended unexpectedly \(exit code 3\)"):
+        replay._child_outcome(None, 3, "CSV", where)
+    with pytest.raises(replay.Terminated):
+        replay._child_outcome(None, -signal.SIGTERM, "CSV", where)
