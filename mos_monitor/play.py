@@ -7,7 +7,11 @@ For exercising the live node without a lab::
         --ros-args -r /com:=/mocap/com
 
 The messages are published exactly as recorded (the raw CDR bytes, so header stamps are the
-original ones) at their log times, scaled by ``--rate``. ``--clock`` also publishes
+original ones) at their log times, scaled by ``--rate``. A gap in the bag (no message on any
+topic for longer than ``--max-gap`` seconds of bag time, e.g. a paused recorder) is shortened
+to ``--max-gap`` (or skipped, ``--skip-gaps``), with a warning, instead of being slept through.
+A message that does not decode as its type (damage the container cannot see) is not published
+but counted, as ``replay`` counts it, and makes the exit code 3. ``--clock`` also publishes
 ``/clock`` (rosgraph_msgs/Clock) with each message's log time, for nodes started with
 ``use_sim_time:=true``; with ``--loop`` the clock then jumps back at every repetition, which
 the node treats as a new session (it resets its filters and trial state).
@@ -16,7 +20,8 @@ The ROS arguments (``--ros-args ... [--]``, e.g. topic remaps) are rcl's: the co
 initialised with them and the own options are what :func:`rclpy.utilities.remove_ros_args`
 leaves (:mod:`mos_monitor.rosconfig`).
 Exit codes: 0 done (or stopped with Ctrl-C / SIGTERM), 2 usage error, 3 the bag was damaged
-and only what could be salvaged was played, 4 the bag or a topic cannot be used.
+(cut off, a chunk lost, or messages that do not decode) and only what could be read was
+played, 4 the bag or a topic cannot be used.
 """
 
 from __future__ import annotations
@@ -27,13 +32,17 @@ import math
 import signal
 import sys
 import time
-from typing import Optional
+from typing import Callable, Optional
 
-from . import rosconfig
+from . import cdr, rosconfig
 from .bagread import BagError, open_bag
 from .model import ConfigurationError
 
 EXIT_OK, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE = 0, 2, 3, 4
+#: Default of --max-gap, s of bag time.
+MAX_GAP_S = 5.0
+#: Gaps warned about one by one; the rest are counted in the last line.
+GAPS_LISTED = 5
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -56,7 +65,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                    help="before playing, wait up to S seconds until every topic has a "
                         "subscriber")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--max-gap", type=float, default=MAX_GAP_S, metavar="S",
+                   help="a gap in the bag longer than S seconds of bag time (no message on "
+                        f"any topic) is played as S seconds, with a warning (default "
+                        f"{MAX_GAP_S:g}; inf: never shortened)")
+    p.add_argument("--skip-gaps", action="store_true",
+                   help="skip such gaps altogether: the next message goes out at once")
+    p.add_argument("--quiet", action="store_true", help="print nothing but warnings and errors")
     return p
 
 
@@ -64,6 +79,52 @@ def message_class(msgtype: str):
     """``nav_msgs/msg/Odometry`` → the rclpy message class; ImportError if not installed."""
     package, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def decoder(msgtype: str, cls) -> Callable[[bytes], object]:
+    """A function that raises if the bytes are not a valid ``msgtype``: the replay's own
+    decoders for the types it reads (so that play and replay find the same messages damaged),
+    rclpy's deserializer for any other type."""
+    if msgtype in cdr.DECODERS:
+        return cdr.DECODERS[msgtype]
+    from rclpy.serialization import deserialize_message
+    return lambda raw: deserialize_message(raw, cls)
+
+
+class _Gaps:
+    """Gaps in bag time longer than ``--max-gap``: how much of each is played, and the
+    warnings (the first :data:`GAPS_LISTED` one by one, then a count at the end)."""
+
+    def __init__(self, max_gap_s: float, skip: bool) -> None:
+        self.limit_ns = None if math.isinf(max_gap_s) else int(round(max_gap_s * 1e9))
+        self.keep_ns = 0 if skip else self.limit_ns
+        self.skip = skip
+        self.count = 0
+        self.removed_ns = 0
+
+    def removed(self, previous_ns: int, log_ns: int) -> int:
+        """Bag time (ns) not to wait for between two consecutive messages of the bag."""
+        gap = log_ns - previous_ns
+        if self.limit_ns is None or gap <= self.limit_ns:
+            return 0
+        self.count += 1
+        cut = gap - self.keep_ns
+        self.removed_ns += cut
+        if self.count <= GAPS_LISTED:
+            instead = "skipping it (--skip-gaps)" if self.skip else \
+                f"playing it as {self.keep_ns * 1e-9:g} s (--max-gap; --skip-gaps skips it)"
+            print(f"play: warning: gap of {gap * 1e-9:.3f} s in the bag (no message from log "
+                  f"time {previous_ns} to {log_ns} ns); {instead}", file=sys.stderr, flush=True)
+            if self.count == GAPS_LISTED:
+                print("play: further gaps are counted, not listed", file=sys.stderr, flush=True)
+        return cut
+
+    def summary(self) -> Optional[str]:
+        if not self.count:
+            return None
+        return (f"play: {self.count} gap{'s' if self.count != 1 else ''} in bag time "
+                f"{'skipped' if self.skip else 'shortened'}, {self.removed_ns * 1e-9:.3f} s "
+                "of bag time not waited for")
 
 
 class _Stop:
@@ -102,6 +163,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         return EXIT_USAGE
     if not (math.isfinite(args.wait_for_subscribers) and args.wait_for_subscribers >= 0.0):
         print("play: --wait-for-subscribers must be a finite number >= 0", file=sys.stderr)
+        return EXIT_USAGE
+    if not args.max_gap > 0.0:         # nan too; inf is allowed (never shortened)
+        print("play: --max-gap must be a number > 0 (inf: never shorten a gap; --skip-gaps to "
+              "skip them)", file=sys.stderr)
         return EXIT_USAGE
     try:
         bag = open_bag(args.bag)
@@ -160,21 +225,41 @@ def _play(args, args_for_rcl: list[str], bag, topics: list[str], classes: dict) 
             lonely = [p.topic_name for p in pubs.values() if p.get_subscription_count() == 0]
             if lonely:
                 say(f"play: no subscriber yet on {', '.join(lonely)}; playing anyway")
+        decoders = {t: decoder(bag.topics[t].msgtype, classes[t]) for t in topics}
+        undecodable: dict[str, int] = {}
+        gaps = _Gaps(args.max_gap, args.skip_gaps)
         sent = 0
         repetition = 0
         while not stop.requested:
             repetition += 1
             t0_bag: Optional[int] = None
             t0_wall = 0.0
+            previous = 0          # the latest log time so far (salvaged chunks may go back)
+            removed = 0           # bag time of the gaps so far that is not waited for
             # every topic is read so that time zero (and --start-offset) is the bag's start,
-            # whichever topics are played
+            # and a gap is one of the bag, whichever topics are played
             for topic, _msgtype, log_ns, raw in bag.messages():
                 if t0_bag is None:
-                    t0_bag = log_ns + int(round(args.start_offset * 1e9))
+                    t0_bag = previous = log_ns + int(round(args.start_offset * 1e9))
                     t0_wall = time.perf_counter()
-                if log_ns < t0_bag or topic not in pubs:
+                if log_ns < t0_bag:
                     continue
-                if not stop.sleep_until(t0_wall + (log_ns - t0_bag) * 1e-9 / args.rate):
+                if log_ns > previous:
+                    removed += gaps.removed(previous, log_ns)
+                    previous = log_ns
+                if topic not in pubs:
+                    continue
+                try:
+                    decoders[topic](raw)
+                except Exception as exc:  # noqa: BLE001 - cdr's and rclpy's errors alike
+                    undecodable[topic] = undecodable.get(topic, 0) + 1
+                    if undecodable[topic] == 1:
+                        why = (str(exc).splitlines() or [type(exc).__name__])[0]
+                        print(f"play: {topic}: the message at log time {log_ns} ns does not "
+                              f"decode ({why}); not published", file=sys.stderr, flush=True)
+                    continue
+                deadline = t0_wall + (log_ns - t0_bag - removed) * 1e-9 / args.rate
+                if not stop.sleep_until(deadline):
                     break
                 if clock_pub is not None:
                     clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(log_ns, 1_000_000_000)
@@ -190,9 +275,14 @@ def _play(args, args_for_rcl: list[str], bag, topics: list[str], classes: dict) 
             for pub in [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]:
                 pub.wait_for_all_acked(Duration(seconds=2.0))
         say(f"play: published {sent} messages in {repetition} pass(es)")
+        if gaps.summary():
+            print(gaps.summary(), file=sys.stderr)
         report = bag.report
-        if not report.complete:
-            print("play: the bag is damaged; played what could be read:\n" + report.summary(),
+        if not report.complete or undecodable:
+            lines = [report.summary()] if not report.complete else []
+            lines += [f"  {t}: {n} message{'s' if n != 1 else ''} could not be decoded (not "
+                      "published)" for t, n in sorted(undecodable.items())]
+            print("play: the bag is damaged; played what could be read:\n" + "\n".join(lines),
                   file=sys.stderr)
             return EXIT_SALVAGED
         return EXIT_OK

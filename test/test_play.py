@@ -12,8 +12,11 @@ varying order; one has a 1 kHz platform stream off the mocap's ticks.
 from __future__ import annotations
 
 import csv
+import io
+import math
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -144,9 +147,87 @@ def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
     r = run_play(junk)
     assert r.returncode == 4 and "Traceback" not in r.stderr
     for option, value in (("--rate", "0"), ("--rate", "nan"), ("--start-offset", "nan"),
-                          ("--start-offset", "-1"), ("--wait-for-subscribers", "inf")):
+                          ("--start-offset", "-1"), ("--wait-for-subscribers", "inf"),
+                          ("--max-gap", "0"), ("--max-gap", "nan"), ("--max-gap", "-5")):
         r = run_play(BAG, option, value)
         assert r.returncode == 2 and option in r.stderr and "Traceback" not in r.stderr
+
+
+def damaged_bags(root: Path) -> dict[str, Path]:
+    """Bags that replay salvages with exit 3, each in its own way."""
+    from mos_monitor import cdr
+    from test_replay_bags import T0, mcap_file, write_trial_bag
+    bags = {}
+    # damage the container cannot see: messages that do not decode (a flipped bit in an
+    # unchecked chunk, a recorder bug), in the middle of the trial
+    bags["undecodable"] = write_trial_bag(
+        root / "undecodable", "small_backward", trial_s=3.0,
+        extra=[("/com", "nav_msgs/msg/Odometry", T0 + 1_500_000_000 + k, b"\x00\x01\x00\x00junk")
+               for k in range(3)])
+    whole = mcap_file(write_trial_bag(root / "whole", "small_backward", trials=2, trial_s=6.0))
+    data = whole.read_bytes()
+    bags["cut"] = root / "cut.mcap"              # a recorder killed mid-trial
+    bags["cut"].write_bytes(data[: int(len(data) * 0.7)])
+    return bags
+
+
+@pytest.mark.parametrize("damage", ["undecodable", "cut"])
+def test_play_exits_3_on_a_bag_replay_reports_damaged(tmp_path, damage):
+    from mos_monitor import replay
+    bag = damaged_bags(tmp_path)[damage]
+    assert replay.run([str(bag), "-o", str(tmp_path / "out"), "--no-figure", "-q"],
+                      stdout=io.StringIO(), stderr=io.StringIO()) == replay.EXIT_SALVAGED
+    r = run_play(bag, "--rate", "20")
+    assert r.returncode == 3, r.stderr
+    assert "play: the bag is damaged; played what could be read" in r.stderr
+    assert "Traceback" not in r.stderr
+    if damage == "undecodable":
+        assert "/com: 3 messages could not be decoded (not published)" in r.stderr
+        assert r.stderr.count("does not decode") == 1          # said once per topic
+        assert "published 801 messages" in r.stdout            # every good message went out
+
+
+def test_play_shortens_a_gap_in_the_bag_and_says_so(tmp_path):
+    """A recorder paused for ten minutes between two trials: played as --max-gap seconds
+    (default 5), with a warning, instead of half a minute of silence at --rate 20."""
+    from mos_monitor import cdr
+    from test_replay_bags import T0, write_trial_bag
+    later = T0 + 600 * 10**9
+    bag = write_trial_bag(tmp_path / "paused", "small_backward", trial_s=2.0, extra=[
+        ("/trial_start", "std_msgs/msg/Header", later, cdr.encode_header(later, "x"))])
+    from mos_monitor.bagread import open_bag
+    with open_bag(bag) as b:
+        last = max(t for _, _, t, _ in b.messages() if t < later)   # the last before the gap
+    r = run_play(bag, "--rate", "20", timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (f"play: warning: gap of {(later - last) * 1e-9:.3f} s in the bag (no message from "
+            f"log time {last} to {later} ns); playing it as 5 s (--max-gap") in r.stderr
+    assert (f"1 gap in bag time shortened, {(later - last) * 1e-9 - 5:.3f} s of bag time not "
+            "waited for") in r.stderr
+    assert "published 602 messages" in r.stdout                 # 300 + 300 + 2 triggers
+    r = run_play(bag, "--rate", "20", "--skip-gaps", "--quiet", timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "skipping it (--skip-gaps)" in r.stderr and r.stdout == ""
+
+
+def test_gaps_shortened_skipped_or_kept(capsys):
+    from mos_monitor.play import GAPS_LISTED, _Gaps
+    s = 10**9
+    capped = _Gaps(2.0, skip=False)
+    assert capped.removed(0, 2 * s) == 0                       # not longer than the limit
+    assert capped.removed(0, 10 * s) == 8 * s
+    skipped = _Gaps(2.0, skip=True)
+    assert skipped.removed(0, 10 * s) == 10 * s
+    assert "skipping it (--skip-gaps)" in capsys.readouterr().err
+    kept = _Gaps(math.inf, skip=False)
+    assert kept.removed(0, 10**6 * s) == 0 and kept.summary() is None
+    for k in range(GAPS_LISTED + 3):
+        capped.removed(0, 3 * s)
+    err = capsys.readouterr().err
+    assert err.count("play: warning: gap of") == GAPS_LISTED - 1      # one came before
+    assert "further gaps are counted, not listed" in err
+    assert capped.summary() == (f"play: {GAPS_LISTED + 4} gaps in bag time shortened, "
+                                f"{8 + GAPS_LISTED + 3:.3f} s of bag time not waited for")
 
 
 def test_play_stops_cleanly_on_sigint(tmp_path):
