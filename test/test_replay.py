@@ -83,22 +83,42 @@ def bags(tmp_path_factory):
     }
 
 
+def recording_render(record_dir: Path):
+    """figure.render, drawing as before and also saving what it was given (in the figure
+    child process too) as ``record_dir/<png name>.npz``."""
+    from mos_monitor import figure
+    real = figure.render
+
+    def render(path, **kw):
+        real(path, **kw)
+        name = Path(str(path).split(".tmp-")[0]).name.lstrip(".")
+        np.savez(record_dir / f"{name}.npz", com=kw["com"], platform=kw["platform"],
+                 window=np.array(kw["window"]), title=np.array(kw["title"]),
+                 predicted=np.array([np.nan if kw["predicted"][m] is None else kw["predicted"][m]
+                                     for m in MODELS]),
+                 direction=np.array(kw["selection"].direction))
+    return render
+
+
 @pytest.fixture(scope="module")
 def replayed(bags, tmp_path_factory):
+    from mos_monitor import figure
     out = tmp_path_factory.mktemp("replay_out")
+    drawn = tmp_path_factory.mktemp("figure_calls")
     before = sha256(bags["small"])
-    code, text = run(bags["small"], "-o", out)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(figure, "render", recording_render(drawn))
+        code, text = run(bags["small"], "-o", out)
     assert code == 0, text
     assert sha256(bags["small"]) == before          # the input is never modified
-    return out, text
+    return out, text, drawn
 
 
 def test_outputs_and_columns(replayed):
-    out, text = replayed
+    out, text, _ = replayed
     names = sorted(p.name for p in out.iterdir())
     assert names == ["small_backward.csv", "small_backward.png", "small_backward_mos",
                      "small_backward_summary.csv", "small_backward_summary.txt"]
-    assert (out / "small_backward.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     header, rows = read_csv(out / "small_backward.csv")
     assert header[:len(MANDATED)] == MANDATED
     assert header[len(MANDATED):] == [
@@ -106,8 +126,50 @@ def test_outputs_and_columns(replayed):
     assert "Hof" in text and "small_backward #1" in text and "small_backward #2" in text
 
 
+def test_the_figure_shows_the_first_trial(bags, replayed):
+    """Fig. 2A of trial 1: a PNG of the documented size that matplotlib reads back, drawn from
+    the CSV's own margins on the threatened side and the bag's platform velocity."""
+    from matplotlib.image import imread
+    from mos_monitor.figure import AFTER_S, BEFORE_S
+    from test_replay_bags import PROFILES
+    out, _, drawn = replayed
+    image = imread(out / "small_backward.png")
+    assert image.shape == (660, 770, 4)                   # 7 x 6 in at 110 dpi, RGBA
+    assert len(np.unique(image.reshape(-1, 4), axis=0)) > 50      # lines and text, not blank
+    call = np.load(drawn / "small_backward.png.npz")
+    assert str(call["title"]) == ("small_backward, trial 1: small_backward — forward margin")
+    assert str(call["direction"]) == "forward"   # a backward translation throws the CoM forward
+    profile = PROFILES["small_backward"]
+    lo, hi = profile.start - BEFORE_S, profile.end + AFTER_S
+    assert tuple(call["window"]) == (lo, hi)
+    _, rows = read_csv(out / "small_backward.csv")
+    shown = [r for r in rows if r["trial"] == "1" and lo <= float(r["t_trial_s"]) <= hi]
+    want = np.array([[float(r["t_trial_s"])] + [float(r[f"{m}_margin_forward"]) for m in MODELS]
+                     for r in shown])
+    assert len(want) > 300 and np.array_equal(call["com"], want)
+    # the platform: the bag's own velocity along the lab's forward axis, around the window
+    from mos_monitor import cdr
+    from mos_monitor.bagread import open_bag
+    with open_bag(bags["small"]) as bag:
+        msgs = list(bag.messages())
+    trigger = next(cdr.decode_header(raw)[0] for t, _, _, raw in msgs if t == "/trial_start")
+    platform = []
+    for topic, _, _, raw in msgs:
+        if topic == "/platform":
+            stamp, _, _, vel = cdr.decode_odometry(raw)
+            t = (stamp - trigger) * 1e-9
+            if lo - 0.1 <= t <= hi + 0.1:
+                platform.append((t, vel[0]))
+    assert np.array_equal(call["platform"], np.array(platform))
+    with open(out / "small_backward_summary.csv", newline="") as f:
+        first = next(csv.DictReader(f))
+    assert [None if math.isnan(x) else x for x in call["predicted"]] == [
+        float(first[f"{m}_t_step_predicted_s"]) if first[f"{m}_t_step_predicted_s"] else None
+        for m in MODELS]
+
+
 def test_csv_is_bit_identical_to_monitor(bags, replayed):
-    out, _ = replayed
+    out, _, _ = replayed
     _, rows = read_csv(out / "small_backward.csv")
     ref = reference_samples(bags["small"])
     assert len(rows) == len(ref) > 1000
@@ -149,7 +211,7 @@ def output_bag(path: Path) -> dict[str, list]:
 
 
 def test_output_bag_topics_and_values(bags, replayed):
-    out, _ = replayed
+    out, _, _ = replayed
     got = output_bag(out / "small_backward_mos")
     base = "/mos_monitor"
     expected = {f"{base}/margin/{d}" for d in DIRECTIONS} | {
