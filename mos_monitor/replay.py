@@ -462,7 +462,7 @@ class OutputLock:
     def __init__(self, directory: Path, command: Sequence[str]) -> None:
         self.directory = directory
         self.path = directory / self.NAME
-        self.command = list(command)
+        self.command = [str(a) for a in command]
         self.fd: Optional[int] = None
 
     def acquire(self) -> "OutputLock":
@@ -1597,19 +1597,24 @@ class Terminated(KeyboardInterrupt):
 class _StopSignals:
     """The handler of SIGINT and SIGTERM in the replay's main process (installed by
     :func:`main`): the first one raises (KeyboardInterrupt, :class:`Terminated`), so that
-    unfinished outputs are discarded on the way out; later ones are ignored, so that this
+    unfinished outputs are discarded on the way out; the next one is ignored, so that this
     cleanup (kill the children, remove the temporaries: bounded) is not cut short and leaves
-    nothing behind. Children set their own handlers (:func:`_child_signals`,
-    :func:`_worker_init`)."""
+    nothing behind; a third ends the process at once (temporaries may then remain). Children
+    set their own handlers (:func:`_child_signals`, :func:`_worker_init`)."""
 
     def __init__(self) -> None:
         self.signum: Optional[int] = None
+        self.ignored = 0
 
     def __call__(self, signum, frame) -> None:
-        if self.signum is not None:
-            return
-        self.signum = signum
-        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+        if self.signum is None:
+            self.signum = signum
+            raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+        self.ignored += 1
+        if self.ignored >= 2:
+            os.write(2, f"{_PROG}: stopped at once; temporary files (.*.tmp-*) may remain in "
+                        "the output folder\n".encode())
+            os._exit(EXIT_INTERRUPTED)
 
     def stopping(self) -> None:
         """The run is stopping (for whatever reason): ignore the signals still to come."""
@@ -1619,6 +1624,7 @@ class _StopSignals:
     def install(self) -> tuple:
         """Install; returns the previous handlers (for :meth:`restore`)."""
         self.signum = None
+        self.ignored = 0
         return signal.signal(signal.SIGINT, self), signal.signal(signal.SIGTERM, self)
 
     @staticmethod

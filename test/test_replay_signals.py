@@ -208,3 +208,15 @@ def test_child_outcomes():
         replay._child_outcome(None, 3, "CSV", where)
     with pytest.raises(replay.Terminated):
         replay._child_outcome(None, -signal.SIGTERM, "CSV", where)
+
+
+def test_a_second_signal_lets_the_cleanup_finish_and_a_third_ends_at_once(monkeypatch, capfd):
+    stop = replay._StopSignals()
+    with pytest.raises(replay.Terminated):
+        stop(signal.SIGTERM, None)
+    stop(signal.SIGINT, None)                 # during the cleanup: ignored
+    exits = []
+    monkeypatch.setattr(replay.os, "_exit", exits.append)
+    stop(signal.SIGINT, None)
+    assert exits == [replay.EXIT_INTERRUPTED]
+    assert "stopped at once; temporary files" in capfd.readouterr().err
