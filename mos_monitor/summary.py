@@ -268,9 +268,12 @@ class TrialTracker:
         if not self.in_window:
             # nothing to judge the trial by: say so instead of "no step"
             reason = "no data"
-            where = (f"its computed samples lie at {self.first_t:.3f} .. {last_t:.3f} s"
-                     if last_t is not None else f"none of its {self.rejected} CoM samples was computed"
-                     if self.rejected else "no CoM sample")
+            if last_t is not None:
+                where = f"its computed samples lie at {self.first_t:.3f} .. {last_t:.3f} s"
+            elif self.rejected:
+                where = f"none of its {self.rejected} CoM samples was computed"
+            else:
+                where = "no CoM sample"
             span = (f"in the window [{self.w0:g}, {self.w1:g}] s" if math.isfinite(self.w0)
                     else "in the trial")
             text = f"no data: no computed CoM sample {span} ({where})"
@@ -403,6 +406,6 @@ def format_table(results: Sequence[TrialResult]) -> str:
                  " cut at an observed step (/sim/step);")
     lines.append("ξ at peak v: at the sample nearest to the peak planned platform velocity; "
                  "step predicted: ξmin < 0 (debounced) in the window;")
-    lines.append("no data: no computed sample in the window (neither yes nor no; not in mean ± SD "
-                 "or n).")
+    lines.append("no data: no computed sample in the window (neither yes nor no; not in "
+                 "mean ± SD or n).")
     return "\n".join(lines)
