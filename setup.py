@@ -32,10 +32,10 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "mos_monitor = mos_monitor.node:main",
+            "mos_monitor = mos_monitor.ros.node:main",
             "replay = mos_monitor.replay:main",
             "fsr = mos_monitor.fsr.cli:main",
-            "play = mos_monitor.play:main",
+            "play = mos_monitor.ros.play:main",
             "simulate = mos_monitor.simulate:main",
         ],
     },

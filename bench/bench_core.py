@@ -32,10 +32,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mos_monitor.model import (  # noqa: E402
-    AxisSchedule, Bounds, MarginEvaluator, MODELS, PerturbationProfile, Pulse, Subject,
-    all_constants, axis_margins,
-)
+from mos_monitor.model import (
+    AxisSchedule, Bounds, MarginEvaluator, MODELS, PerturbationProfile, Pulse, Subject, all_constants, axis_margins,
+)  # noqa: E402
 
 PER_SAMPLE_TARGET_US = 20.0
 VECTOR_TARGET_PER_S = 5.0e6

@@ -36,7 +36,9 @@ from mos_monitor.fsr import grid  # noqa: E402
 from mos_monitor.fsr.ocp import ACCURATE, FIRST_ORDER, FsrSolver  # noqa: E402
 from mos_monitor.model import MODELS, load_profiles  # noqa: E402
 from mos_monitor.model import fsr  # noqa: E402
-from mos_monitor.settings import build_settings, package_config_dir, static_bounds  # noqa: E402
+from mos_monitor.pipeline.settings import (
+    build_settings, package_config_dir, static_bounds,
+)  # noqa: E402
 
 CONDITIONS = ("sim_i", "sim_ii", "sim_iii")
 

@@ -10,7 +10,7 @@ receiver spun by a SingleThreadedExecutor in a second thread, times from
 usually deliver it: the CoM sample (nav_msgs/Odometry on ``/com``) first, then its platform
 partner of the same stamp; the node can only compute the sample once both are there, so the
 latency is measured from the later of the two. The node runs in its own process, started as a
-user starts it (``python -m mos_monitor.node --ros-args --params-file
+user starts it (``python -m mos_monitor.ros.node --ros-args --params-file
 config/mos_monitor.yaml``: primary nsh, compare_models true, sagittal and frontal axes, 26
 topics published per sample), and does all its per-sample work (pairing by stamp, three
 models, debounce, trial bookkeeping).
@@ -91,7 +91,7 @@ class Target:
             p for p in (str(REPO), env.get("PYTHONPATH", "")) if p)
         env["PYTHONUNBUFFERED"] = "1"
         if name == "node":
-            cmd = [str(PYTHON), "-m", "mos_monitor.node", "--executor", executor, "--ros-args",
+            cmd = [str(PYTHON), "-m", "mos_monitor.ros.node", "--executor", executor, "--ros-args",
                    "--params-file", str(REPO / "config" / "mos_monitor.yaml")]
             prefix, out = "", "/mos_monitor/margin/min"
         else:  # same code path, own names so that both can be up at once

@@ -50,7 +50,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from mos_monitor import replay  # noqa: E402
-from mos_monitor.bagread import open_bag  # noqa: E402
+from mos_monitor.io.bagread import open_bag  # noqa: E402
 
 STAMPED = {"nav_msgs/msg/Odometry", "std_msgs/msg/Header", "geometry_msgs/msg/PointStamped",
            "geometry_msgs/msg/PolygonStamped"}

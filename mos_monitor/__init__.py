@@ -1,9 +1,17 @@
 """mos_monitor: the adjusted dynamic margin of stability (Inkol & Vallis 2019), live and offline.
 
-* :mod:`mos_monitor.model` — the model core, pure numpy (no ROS import).
-* :mod:`mos_monitor.monitor` — the per-sample pipeline shared by the live node and the replay.
-* :mod:`mos_monitor.settings` — the parameters of both, with units and ranges.
-* ``node``, ``replay``, ``play``, ``simulate`` — the executables.
+The layout follows the architecture:
+
+* :mod:`mos_monitor.model` — the model core, pure numpy (no ROS import);
+* :mod:`mos_monitor.pipeline` — the per-sample pipeline both drivers share (no ROS import);
+* :mod:`mos_monitor.io` — bags, CDR, CSV and files (no ROS import);
+* :mod:`mos_monitor.ros` — the live node, configuration through rcl, ``play``;
+* :mod:`mos_monitor.replay` — recorded trials offline: the run loop, summary, figure;
+* :mod:`mos_monitor.simulate` — the trial simulator; :mod:`mos_monitor.fsr` — feasible
+  stability regions.
+
+The executables (``ros2 run mos_monitor <exe>`` or ``./mos <exe>``): ``mos_monitor`` (the
+node), ``replay``, ``play``, ``simulate``, ``fsr``.
 """
 
 __version__ = "0.1.0"

@@ -72,13 +72,13 @@ def write_params(path: Path, flat: Mapping[str, Any], node_name: str = "mos_moni
 
 @functools.lru_cache(maxsize=None)
 def _params_file_values(path: str) -> tuple:
-    from mos_monitor import rosconfig
+    from mos_monitor.ros import rosconfig
     return tuple(rosconfig.read(["test", "--ros-args", "--params-file", path]).values.items())
 
 
 def params_file_values(path: Path | str) -> dict[str, Any]:
     """Every parameter value node ``mos_monitor`` gets from the params file ``path``, read by
-    rcl as the node and the replay read it (:func:`mos_monitor.rosconfig.read`)."""
+    rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`)."""
     return {k: (list(v) if isinstance(v, list) else v)
             for k, v in _params_file_values(str(path))}
 
@@ -99,8 +99,8 @@ class NodeProcess:
     @classmethod
     def module(cls, workdir: Path, ros_args: Sequence[str] = (), *, executor: Optional[str] = None,
                env: Optional[dict] = None) -> "NodeProcess":
-        """``python -m mos_monitor.node [--executor K] --ros-args ...`` from the repository."""
-        cmd = [str(VENV_PYTHON), "-m", "mos_monitor.node"]
+        """``python -m mos_monitor.ros.node [--executor K] --ros-args ...`` from the repository."""
+        cmd = [str(VENV_PYTHON), "-m", "mos_monitor.ros.node"]
         if executor:
             cmd += ["--executor", executor]
         if ros_args:

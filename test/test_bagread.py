@@ -10,8 +10,8 @@ import pytest
 from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from mos_monitor import cdr
-from mos_monitor.bagread import BagError, discover_bags, open_bag
+from mos_monitor.io import cdr
+from mos_monitor.io.bagread import BagError, discover_bags, open_bag
 
 from test_replay_bags import TS, mcap_file, sha256, write_trial_bag
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mos_monitor import cdr
+from mos_monitor.io import cdr
 
 from rosbags.typesys import Stores, get_typestore
 

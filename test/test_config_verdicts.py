@@ -4,8 +4,8 @@ lines alike (both through rcl), and nothing they configure is silently ignored.
 Each case is a ``--ros-args`` command line (with params files written for it) and the verdict
 both programs must reach on their own: accepted (with values and topics to check), or exit
 code 2 naming the parameter or the params file. The node is started in this process by the code
-behind its entry point (:func:`mos_monitor.node.start`, :func:`mos_monitor.node.main`) and as
-its own process (``python -m mos_monitor.node``: every refused case, a few accepted ones); the
+behind its entry point (:func:`mos_monitor.ros.node.start`, :func:`mos_monitor.ros.node.main`) and as
+its own process (``python -m mos_monitor.ros.node``: every refused case, a few accepted ones); the
 replay by :func:`mos_monitor.replay.parse_args` with ``configuration``, and by
 :func:`~mos_monitor.replay.run`.
 """
@@ -23,8 +23,10 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from mos_monitor import node as node_module  # noqa: E402
-from mos_monitor import replay, rosconfig  # noqa: E402
+from mos_monitor.replay import cli as replay_cli  # noqa: E402
+from mos_monitor.ros import node as node_module  # noqa: E402
+from mos_monitor import replay  # noqa: E402
+from mos_monitor.ros import rosconfig  # noqa: E402
 from mos_monitor.model import ConfigurationError  # noqa: E402
 from ros_helpers import REPO, NodeProcess  # noqa: E402
 
@@ -172,8 +174,8 @@ def node_verdict(args: list[str]) -> Verdict:
 
 def replay_verdict(args: list[str]) -> Verdict:
     try:
-        parsed, rcl_args = replay.parse_args(["some.mcap", "--ros-args", *args])
-        values, topics = replay.configuration(parsed, rcl_args)
+        parsed, rcl_args = replay_cli.parse_args(["some.mcap", "--ros-args", *args])
+        values, topics = replay_cli.configuration(parsed, rcl_args)
     except ConfigurationError as exc:
         return Verdict(exc.field, rosconfig.describe(exc))
     return Verdict(values=values, topics=topics)
@@ -222,7 +224,7 @@ PROCESS_CASES = [name for name, case in CASES.items() if case.error] + [
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PROCESS_CASES)
 def test_the_node_process_gives_that_verdict(name, tmp_path):
-    """``python -m mos_monitor.node`` (what the console entry runs): exit 2 and the replay's
+    """``python -m mos_monitor.ros.node`` (what the console entry runs): exit 2 and the replay's
     line for a bad configuration; "ready" and exit 0 on SIGINT for a good one."""
     case = CASES[name]
     args, _ = command_line(case, tmp_path)
@@ -259,10 +261,10 @@ def test_replay_options_outside_the_section_win(tmp_path):
     assert node.values["subject.mass"] == 60.0
     rep = replay_verdict(inside)
     assert rep.values == node.values and rep.topics["com"] == "/a"
-    parsed, rcl_args = replay.parse_args([
+    parsed, rcl_args = replay_cli.parse_args([
         "bag", "-r", "com:=/b", "-p", "compare_models:=true", "--params-file", str(b),
         "--ros-args", *inside, "--", "-p", "model:=hof"])
-    values, topics = replay.configuration(parsed, rcl_args)
+    values, topics = replay_cli.configuration(parsed, rcl_args)
     assert parsed.bags == ["bag"]
     assert topics["com"] == "/b"
     assert values["compare_models"] is True and values["model"] == "hof"

@@ -1,4 +1,4 @@
-"""The diagnostics content (mos_monitor.diagnostics): plain records from a Monitor, no ROS."""
+"""The diagnostics content (mos_monitor.pipeline.diagnostics): plain records from a Monitor, no ROS."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from mos_monitor import diagnostics as diag
+from mos_monitor.pipeline import diagnostics as diag
 from mos_monitor.model import MODELS
-from mos_monitor.monitor import FAULTS, Monitor
-from mos_monitor.settings import build_settings
+from mos_monitor.pipeline.monitor import FAULTS, Monitor
+from mos_monitor.pipeline.settings import build_settings
 
 S = 1_000_000_000
 T0 = 1000 * S

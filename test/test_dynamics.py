@@ -23,8 +23,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from mos_monitor.model import (
-    G, AxisSchedule, PendulumConstants, Subject, all_constants, com_trajectory, load_profiles,
-    pulses_from_pairs,
+    G, AxisSchedule, PendulumConstants, Subject, all_constants, com_trajectory, load_profiles, pulses_from_pairs,
 )
 
 RTOL, ATOL = 1e-10, 1e-12

@@ -16,8 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mos_monitor.model import (
-    MODELS, AxisSchedule, Bounds, PendulumConstants, Pulse, SampledWaveform, Subject,
-    axis_margins, pulses_from_pairs,
+    MODELS, AxisSchedule, Bounds, PendulumConstants, Pulse, SampledWaveform, Subject, axis_margins, pulses_from_pairs,
 )
 from mos_monitor.model import fsr
 

@@ -15,7 +15,7 @@ from mos_monitor.fsr import cli, figures
 from mos_monitor.fsr.parallel import Progress
 from mos_monitor.model import AXES, load_profiles
 from mos_monitor.model import fsr
-from mos_monitor.settings import build_settings, static_bounds
+from mos_monitor.pipeline.settings import build_settings, static_bounds
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SMALL = ["--com-norms", "0,1.5", "--time-steps", "2"]

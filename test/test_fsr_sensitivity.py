@@ -26,7 +26,7 @@ import pytest
 from mos_monitor.fsr import sensitivity
 from mos_monitor.model import Bounds, PendulumConstants, Subject
 from mos_monitor.model import fsr
-from mos_monitor.settings import build_settings, static_bounds
+from mos_monitor.pipeline.settings import build_settings, static_bounds
 
 
 @pytest.fixture(scope="module")

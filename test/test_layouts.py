@@ -13,7 +13,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.parameter import Parameter  # noqa: E402
 
-from mos_monitor.node import MonitorNode  # noqa: E402
+from mos_monitor.ros.node import MonitorNode  # noqa: E402
 
 
 pytestmark = pytest.mark.ros

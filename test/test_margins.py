@@ -13,9 +13,7 @@ import numpy as np
 import pytest
 
 from mos_monitor.model import (
-    MODELS, STATIONARY, AxisSchedule, Bounds, ConfigurationError, MarginEvaluator,
-    PendulumConstants, PerturbationProfile, SampledWaveform, Subject, all_constants,
-    axis_margins, bos, pulses_from_pairs, xcom,
+    MODELS, STATIONARY, AxisSchedule, Bounds, ConfigurationError, MarginEvaluator, PendulumConstants, PerturbationProfile, SampledWaveform, Subject, all_constants, axis_margins, bos, pulses_from_pairs, xcom,
 )
 from mos_monitor.model.subject import WINTER_FOOT_LENGTH_PER_HEIGHT
 

@@ -9,8 +9,8 @@ import pytest
 
 from mos_monitor.model import Bounds, ConfigurationError, MarginEvaluator, MODELS
 from mos_monitor.model import onset_crossing_time
-from mos_monitor.monitor import FAULTS, Monitor
-from mos_monitor.settings import build_settings
+from mos_monitor.pipeline.monitor import FAULTS, Monitor
+from mos_monitor.pipeline.settings import build_settings
 
 BASE = 1_700_000_000_000_000_000
 MS = 1_000_000

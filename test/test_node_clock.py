@@ -14,7 +14,7 @@ from rclpy.time import Time  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from mos_monitor.monitor import FAULTS  # noqa: E402
+from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
     NodeProcess, TestRos, odometry, parse_diagnostics, write_params,
 )

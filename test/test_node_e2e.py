@@ -28,8 +28,8 @@ from std_msgs.msg import Bool, Float64, Header  # noqa: E402
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from mos_monitor.model import MODELS, all_constants, axis_margins  # noqa: E402
-from mos_monitor.monitor import FAULTS  # noqa: E402
-from mos_monitor.settings import build_settings  # noqa: E402
+from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
+from mos_monitor.pipeline.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
     NodeProcess, TestRos, odometry, parse_diagnostics, reliable_qos, trigger,
     write_params,

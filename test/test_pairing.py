@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mos_monitor.monitor import MAX_WAITING, Monitor
-from mos_monitor.pairing import EXACT, EXTRAPOLATED, INTERPOLATED, MISSING, STALE, PlatformTrack
-from mos_monitor.settings import build_settings
-from mos_monitor.stamps import StampGuard, Verdict
+from mos_monitor.pipeline.monitor import MAX_WAITING, Monitor
+from mos_monitor.pipeline.pairing import (
+    EXACT, EXTRAPOLATED, INTERPOLATED, MISSING, STALE, PlatformTrack,
+)
+from mos_monitor.pipeline.settings import build_settings
+from mos_monitor.pipeline.stamps import StampGuard, Verdict
 
 BASE = 1_700_000_000_000_000_000
 MS = 1_000_000

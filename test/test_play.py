@@ -65,7 +65,7 @@ def test_play_into_the_live_node_matches_replay(ros_context, tmp_path, which, re
                    for model in ("nsh", "hof", "sh") for name in ("forward", "backward", "min")}
         ros.wait_matched(collectors=[xcom, *margins.values()])
         play = subprocess.Popen(
-            [str(VENV_PYTHON), "-m", "mos_monitor.play", str(bag), "--rate", "2.0",
+            [str(VENV_PYTHON), "-m", "mos_monitor.ros.play", str(bag), "--rate", "2.0",
              "--wait-for-subscribers", "20", "--topics", "/com", "/platform", "/trial_start"],
             env=node_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 60
@@ -93,7 +93,7 @@ def test_play_into_the_live_node_matches_replay(ros_context, tmp_path, which, re
 
 
 def run_play(*args, timeout=60) -> subprocess.CompletedProcess:
-    return subprocess.run([str(VENV_PYTHON), "-m", "mos_monitor.play", *map(str, args)],
+    return subprocess.run([str(VENV_PYTHON), "-m", "mos_monitor.ros.play", *map(str, args)],
                           env=node_env(), capture_output=True, text=True, timeout=timeout)
 
 
@@ -102,8 +102,8 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Header
 
-    from mos_monitor import cdr
-    from mos_monitor.bagread import open_bag
+    from mos_monitor.io import cdr
+    from mos_monitor.io.bagread import open_bag
     with open_bag(BAG) as bag:
         log = [(topic, ns, raw) for topic, _, ns, raw in bag.messages()]
     start = log[0][1]
@@ -118,7 +118,7 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
         trig = ros.collect(Header, "/trial_start", reliable_qos(depth=10))
         com = ros.collect(Odometry, "/com", reliable_qos(depth=5000))
         play = subprocess.Popen(
-            [str(VENV_PYTHON), "-m", "mos_monitor.play", str(BAG), "--clock", "--rate", "8",
+            [str(VENV_PYTHON), "-m", "mos_monitor.ros.play", str(BAG), "--clock", "--rate", "8",
              "--start-offset", repr(offset), "--topics", "/trial_start", "/com",
              "--wait-for-subscribers", "20", "--quiet"],
             env=node_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -155,7 +155,7 @@ def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
 
 def damaged_bags(root: Path) -> dict[str, Path]:
     """Bags that replay salvages with exit 3, each in its own way."""
-    from mos_monitor import cdr
+    from mos_monitor.io import cdr
     from test_replay_bags import T0, mcap_file, write_trial_bag
     bags = {}
     # damage the container cannot see: messages that do not decode (a flipped bit in an
@@ -190,12 +190,12 @@ def test_play_exits_3_on_a_bag_replay_reports_damaged(tmp_path, damage):
 def test_play_shortens_a_gap_in_the_bag_and_says_so(tmp_path):
     """A recorder paused for ten minutes between two trials: played as --max-gap seconds
     (default 5), with a warning, instead of half a minute of silence at --rate 20."""
-    from mos_monitor import cdr
+    from mos_monitor.io import cdr
     from test_replay_bags import T0, write_trial_bag
     later = T0 + 600 * 10**9
     bag = write_trial_bag(tmp_path / "paused", "small_backward", trial_s=2.0, extra=[
         ("/trial_start", "std_msgs/msg/Header", later, cdr.encode_header(later, "x"))])
-    from mos_monitor.bagread import open_bag
+    from mos_monitor.io.bagread import open_bag
     with open_bag(bag) as b:
         last = max(t for _, _, t, _ in b.messages() if t < later)   # the last before the gap
     r = run_play(bag, "--rate", "20", timeout=120)
@@ -211,7 +211,7 @@ def test_play_shortens_a_gap_in_the_bag_and_says_so(tmp_path):
 
 
 def test_gaps_shortened_skipped_or_kept(capsys):
-    from mos_monitor.play import GAPS_LISTED, _Gaps
+    from mos_monitor.ros.play import GAPS_LISTED, _Gaps
     s = 10**9
     capped = _Gaps(2.0, skip=False)
     assert capped.removed(0, 2 * s) == 0                       # not longer than the limit
@@ -232,7 +232,7 @@ def test_gaps_shortened_skipped_or_kept(capsys):
 
 def test_play_stops_cleanly_on_sigint(tmp_path):
     import signal
-    proc = subprocess.Popen([str(VENV_PYTHON), "-m", "mos_monitor.play", str(BAG), "--rate",
+    proc = subprocess.Popen([str(VENV_PYTHON), "-m", "mos_monitor.ros.play", str(BAG), "--rate",
                              "0.1"], env=node_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(3.0)

@@ -18,8 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mos_monitor.model import (
-    MODELS, STATIONARY, AxisSchedule, Bounds, MarginEvaluator, PerturbationProfile, Pulse,
-    SampledWaveform, Subject, all_constants, axis_margins,
+    MODELS, STATIONARY, AxisSchedule, Bounds, MarginEvaluator, PerturbationProfile, Pulse, SampledWaveform, Subject, all_constants, axis_margins,
 )
 
 PROPERTY = settings(max_examples=100, deadline=None,

@@ -13,10 +13,13 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from mos_monitor.replay import cli as replay_cli
+from mos_monitor.replay import bag as replay_one
+from mos_monitor.io import outbag
 from mos_monitor import replay
 from mos_monitor.model import MODELS
-from mos_monitor.monitor import AXIS_DIRECTIONS, Monitor
-from mos_monitor.settings import build_settings
+from mos_monitor.pipeline.monitor import AXIS_DIRECTIONS, Monitor
+from mos_monitor.pipeline.settings import build_settings
 
 from ros_helpers import params_file_values
 from test_replay_bags import REPO, TS, sha256, write_trial_bag
@@ -86,7 +89,7 @@ def bags(tmp_path_factory):
 def recording_render(record_dir: Path):
     """figure.render, drawing as before and also saving what it was given (in the figure
     child process too) as ``record_dir/<png name>.npz``."""
-    from mos_monitor import figure
+    from mos_monitor.replay import figure
     real = figure.render
 
     def render(path, **kw):
@@ -102,7 +105,7 @@ def recording_render(record_dir: Path):
 
 @pytest.fixture(scope="module")
 def replayed(bags, tmp_path_factory):
-    from mos_monitor import figure
+    from mos_monitor.replay import figure
     out = tmp_path_factory.mktemp("replay_out")
     drawn = tmp_path_factory.mktemp("figure_calls")
     before = sha256(bags["small"])
@@ -130,7 +133,7 @@ def test_the_figure_shows_the_first_trial(bags, replayed):
     """Fig. 2A of trial 1: a PNG of the documented size that matplotlib reads back, drawn from
     the CSV's own margins on the threatened side and the bag's platform velocity."""
     from matplotlib.image import imread
-    from mos_monitor.figure import AFTER_S, BEFORE_S
+    from mos_monitor.replay.figure import AFTER_S, BEFORE_S
     from test_replay_bags import PROFILES
     out, _, drawn = replayed
     image = imread(out / "small_backward.png")
@@ -148,8 +151,8 @@ def test_the_figure_shows_the_first_trial(bags, replayed):
                      for r in shown])
     assert len(want) > 300 and np.array_equal(call["com"], want)
     # the platform: the bag's own velocity along the lab's forward axis, around the window
-    from mos_monitor import cdr
-    from mos_monitor.bagread import open_bag
+    from mos_monitor.io import cdr
+    from mos_monitor.io.bagread import open_bag
     with open_bag(bags["small"]) as bag:
         msgs = list(bag.messages())
     trigger = next(cdr.decode_header(raw)[0] for t, _, _, raw in msgs if t == "/trial_start")
@@ -248,13 +251,13 @@ def test_output_bag_topics_and_values(bags, replayed):
 
 
 def test_fast_packer_is_used_and_equals_the_slow_path(bags, tmp_path):
-    args, rcl_args = replay.parse_args([str(bags["large"])])
-    values, topics = replay.configuration(args, rcl_args)
+    args, rcl_args = replay_cli.parse_args([str(bags["large"])])
+    values, topics = replay_cli.configuration(args, rcl_args)
     results = {}
     for fast in (True, False):
-        job = replay.Job(str(bags["large"]), "x", str(tmp_path / str(fast)), values, topics,
+        job = replay_one.Job(str(bags["large"]), "x", str(tmp_path / str(fast)), values, topics,
                          None, False, False, False, False, fast_writer=fast)
-        res = replay.replay_bag(job)
+        res = replay_one.replay_bag(job)
         assert res.code == 0, res.lines
         assert any("fast packer" in line for line in res.lines) is (not fast)
         results[fast] = output_bag(tmp_path / str(fast) / "x_mos")
@@ -439,7 +442,7 @@ def test_folder_of_bags_in_parallel(bags, tmp_path):
 def test_crash_leaves_no_complete_looking_output(bags, tmp_path, monkeypatch):
     def boom(self, *args):
         raise RuntimeError("simulated crash")
-    monkeypatch.setattr(replay.OutputBag, "add_batch", boom)
+    monkeypatch.setattr(outbag.OutputBag, "add_batch", boom)
     code = replay.main([str(bags["large"]), "-o", str(tmp_path), "--no-figure"])
     assert code == replay.EXIT_INTERNAL
     assert list(tmp_path.iterdir()) == []
@@ -473,6 +476,6 @@ def test_copy_skips_unknown_types_and_outputs_are_not_inputs(tmp_path):
 
 
 def _messages(bag):
-    from mos_monitor.bagread import open_bag
+    from mos_monitor.io.bagread import open_bag
     with open_bag(bag) as b:
         return list(b.messages())

@@ -19,7 +19,7 @@ import numpy as np
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from mos_monitor import cdr
+from mos_monitor.io import cdr
 from mos_monitor.model import load_profiles
 from mos_monitor.model import planned_velocity
 

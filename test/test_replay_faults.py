@@ -13,9 +13,11 @@ from pathlib import Path
 import pytest
 from mcap.reader import NonSeekingReader
 
-from mos_monitor import cdr, replay
-from mos_monitor.monitor import Monitor
-from mos_monitor.settings import build_settings
+from mos_monitor.io import atomic
+from mos_monitor.io import cdr
+from mos_monitor import replay
+from mos_monitor.pipeline.monitor import Monitor
+from mos_monitor.pipeline.settings import build_settings
 
 from ros_helpers import params_file_values
 from test_replay_bags import REPO, mcap_file, sha256, write_trial_bag
@@ -283,14 +285,14 @@ def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
 def test_a_failing_commit_leaves_no_temporary_files(tmp_path, monkeypatch):
     """An output that cannot be put in place at the end (it appeared meanwhile, the disk
     filled): exit 5, and nothing half-done is left under a temporary name."""
-    original = replay.AtomicFile.commit
+    original = atomic.AtomicFile.commit
 
     def commit(self):
         if self.path.name.endswith("_summary.txt"):
-            raise replay.OutputError(f"{self.path}: exists already (use --force)")
+            raise atomic.OutputError(f"{self.path}: exists already (use --force)")
         return original(self)
 
-    monkeypatch.setattr(replay.AtomicFile, "commit", commit)
+    monkeypatch.setattr(atomic.AtomicFile, "commit", commit)
     out = tmp_path / "out"
     code, text = run(sample_bags() / "small_backward", "-o", out, "-q")
     assert code == 5, text

@@ -22,11 +22,11 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from mos_monitor import replay  # noqa: E402
-from mos_monitor.bagread import open_bag  # noqa: E402
+from mos_monitor.io.bagread import open_bag  # noqa: E402
 from ros_helpers import params_file_values  # noqa: E402
 from test_replay_bags import REPO, TS, write_trial_bag  # noqa: E402
 
-node_module = pytest.importorskip("mos_monitor.node")
+node_module = pytest.importorskip("mos_monitor.ros.node")
 pytestmark = pytest.mark.ros
 
 

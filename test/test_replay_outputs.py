@@ -12,6 +12,7 @@ import sys
 import pytest
 
 from mos_monitor import replay
+from mos_monitor.io import atomic
 
 from test_replay_bags import REPO, write_trial_bag
 
@@ -20,12 +21,13 @@ from test_replay_bags import REPO, write_trial_bag
 HOLD = r"""
 import sys
 from mos_monitor import replay
-original = replay.CsvSink.commit
+from mos_monitor.io import csvout
+original = csvout.CsvSink.commit
 def commit(self):
     print("holding", flush=True)
     sys.stdin.readline()
     return original(self)
-replay.CsvSink.commit = commit
+csvout.CsvSink.commit = commit
 sys.exit(replay.main(sys.argv[1:]))
 """
 
@@ -107,17 +109,17 @@ def test_the_lock_is_not_taken_for_a_usage_error_and_is_released_after_an_error(
 
 def test_a_file_that_appears_before_the_commit_is_never_replaced(tmp_path):
     target = tmp_path / "x.csv"
-    new = replay.AtomicFile(target, force=False)
+    new = atomic.AtomicFile(target, force=False)
     new.f.write("the replay's")
     target.write_text("someone else's")          # after the replay's check, before its commit
-    with pytest.raises(replay.OutputError, match="x.csv appeared meanwhile; not overwriting"):
+    with pytest.raises(atomic.OutputError, match="x.csv appeared meanwhile; not overwriting"):
         new.commit()
     assert target.read_text() == "someone else's"
     assert [p.name for p in tmp_path.iterdir()] == ["x.csv"]      # no temporary left
-    forced = replay.AtomicFile(target, force=True)
+    forced = atomic.AtomicFile(target, force=True)
     forced.f.write("forced")
     assert forced.commit() == target and target.read_text() == "forced"
-    plain = replay.AtomicFile(tmp_path / "y.csv", force=False)
+    plain = atomic.AtomicFile(tmp_path / "y.csv", force=False)
     plain.f.write("y")
     assert plain.commit().read_text() == "y"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.csv", "y.csv"]

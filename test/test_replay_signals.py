@@ -14,7 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from mos_monitor import figure, replay
+from mos_monitor import replay
+from mos_monitor.io import atomic, children, csvout
+from mos_monitor.replay import figure
 
 from test_replay_bags import REPO, write_trial_bag
 
@@ -23,7 +25,9 @@ from test_replay_bags import REPO, write_trial_bag
 #: the same in a --jobs worker, before it closes its output bag
 HOLD = r"""
 import os, sys, time
-from mos_monitor import figure, replay
+from mos_monitor import replay
+from mos_monitor.io import csvout, outbag
+from mos_monitor.replay import figure
 where, argv = sys.argv[1], sys.argv[2:]
 main_pid = os.getpid()
 
@@ -34,18 +38,18 @@ def hold():
 if where == "figure":
     figure.render = lambda path, **kw: hold()
 elif where == "csv":
-    original = replay.format_csv_rows
+    original = csvout.format_csv_rows
     def format_csv_rows(*args):
         if os.getpid() != main_pid:
             hold()
         return original(*args)
-    replay.format_csv_rows = format_csv_rows
+    csvout.format_csv_rows = format_csv_rows
 else:
-    original = replay.OutputBag.close
+    original = outbag.OutputBag.close
     def close(self):
         hold()
         return original(self)
-    replay.OutputBag.close = close
+    outbag.OutputBag.close = close
 sys.exit(replay.main(argv))
 """
 
@@ -134,7 +138,8 @@ def full_disk_for(monkeypatch, suffix: str) -> None:
         if f".{suffix}.tmp-" in str(path):
             path = "/dev/full"
         return builtins.open(path, *args, **kw)
-    monkeypatch.setattr(replay, "open", fake_open, raising=False)
+    for module in (atomic, csvout):         # the files and the CSV writer child
+        monkeypatch.setattr(module, "open", fake_open, raising=False)
 
 
 def outputs_left(out: Path) -> list[str]:
@@ -198,25 +203,25 @@ def test_a_bug_in_a_child_is_an_internal_error_with_its_traceback(bag, tmp_path,
 
 def test_child_outcomes():
     where = Path("out/x.csv")
-    replay._child_outcome(("ok",), 0, "CSV", where)
-    with pytest.raises(replay.OutputError, match=r"x.csv: cannot write the CSV: No space"):
-        replay._child_outcome(replay._failure(OSError(errno.ENOSPC, "No space left on device")),
+    children.child_outcome(("ok",), 0, "CSV", where)
+    with pytest.raises(atomic.OutputError, match=r"x.csv: cannot write the CSV: No space"):
+        children.child_outcome(children.failure(OSError(errno.ENOSPC, "No space left on device")),
                               0, "CSV", where)
-    with pytest.raises(replay.OutputError, match="the CSV process was killed by SIGKILL"):
-        replay._child_outcome(None, -signal.SIGKILL, "CSV", where)
-    with pytest.raises(replay.OutputError, match=r"ended unexpectedly \(exit code 3\)"):
-        replay._child_outcome(None, 3, "CSV", where)
-    with pytest.raises(replay.Terminated):
-        replay._child_outcome(None, -signal.SIGTERM, "CSV", where)
+    with pytest.raises(atomic.OutputError, match="the CSV process was killed by SIGKILL"):
+        children.child_outcome(None, -signal.SIGKILL, "CSV", where)
+    with pytest.raises(atomic.OutputError, match=r"ended unexpectedly \(exit code 3\)"):
+        children.child_outcome(None, 3, "CSV", where)
+    with pytest.raises(children.Terminated):
+        children.child_outcome(None, -signal.SIGTERM, "CSV", where)
 
 
 def test_a_second_signal_lets_the_cleanup_finish_and_a_third_ends_at_once(monkeypatch, capfd):
-    stop = replay._StopSignals()
-    with pytest.raises(replay.Terminated):
+    stop = children.StopSignals()
+    with pytest.raises(children.Terminated):
         stop(signal.SIGTERM, None)
     stop(signal.SIGINT, None)                 # during the cleanup: ignored
     exits = []
-    monkeypatch.setattr(replay.os, "_exit", exits.append)
+    monkeypatch.setattr(children.os, "_exit", exits.append)
     stop(signal.SIGINT, None)
     assert exits == [replay.EXIT_INTERRUPTED]
     assert "stopped at once; temporary files" in capfd.readouterr().err

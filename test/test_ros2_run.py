@@ -27,8 +27,8 @@ rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import Odometry  # noqa: E402
 from std_msgs.msg import Float64, Header  # noqa: E402
 
-from mos_monitor.monitor import Monitor  # noqa: E402
-from mos_monitor.settings import build_settings  # noqa: E402
+from mos_monitor.pipeline.monitor import Monitor  # noqa: E402
+from mos_monitor.pipeline.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
     REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, params_file_values, trigger,
 )

@@ -1,4 +1,4 @@
-"""mos_monitor.rosconfig against rcl: which params-file sections apply to a node, the command
+"""mos_monitor.ros.rosconfig against rcl: which params-file sections apply to a node, the command
 line helpers, the shipped file, and the offline read leaving no context behind."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import parameter_dict_from_yaml_file  # noqa: E402
 
-from mos_monitor import rosconfig  # noqa: E402
-from mos_monitor.settings import SPECS  # noqa: E402
+from mos_monitor.ros import rosconfig  # noqa: E402
+from mos_monitor.pipeline.settings import SPECS  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -1,4 +1,4 @@
-"""Tests of the trial simulator (mos_monitor.simulate) and the bag writer (mos_monitor.bagwrite).
+"""Tests of the trial simulator (mos_monitor.simulate) and the bag writer (mos_monitor.io.bagwrite).
 
 The physics is checked against the model core (linear pendulum, margins); the bags are read back
 with rosbags and with the mcap library; the shipped sample bags must equal what
@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 
 from mos_monitor import simulate as sim
-from mos_monitor.bagwrite import BagWriter, OutputExistsError
+from mos_monitor.io.bagwrite import BagWriter, OutputExistsError
 from mos_monitor.model import (
-    AXES, AxisSchedule, Pulse, Subject, all_constants, axis_margins, com_trajectory,
-    load_profiles,
+    AXES, AxisSchedule, Pulse, Subject, all_constants, axis_margins, com_trajectory, load_profiles,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -268,7 +267,7 @@ def test_shipped_bag_topics_types_counts(name, trials):
 def test_bags_read_with_the_mcap_library():
     from mcap.reader import make_reader
 
-    from mos_monitor.bagwrite import typestore
+    from mos_monitor.io.bagwrite import typestore
 
     with open(BAGS / "large_backward" / "large_backward.mcap", "rb") as f:
         reader = make_reader(f)

@@ -13,9 +13,9 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from mos_monitor import replay
-from mos_monitor.bagread import open_bag
+from mos_monitor.io.bagread import open_bag
 from mos_monitor.model import MODELS, load_profiles
-from mos_monitor.summary import TrialTracker, format_table, write_csv
+from mos_monitor.replay.summary import TrialTracker, format_table, write_csv
 
 from test_replay_bags import REPO, T0, TS, write_trial_bag
 

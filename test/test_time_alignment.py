@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from mos_monitor import cdr, replay
+from mos_monitor.io import cdr
+from mos_monitor import replay
 from mos_monitor import simulate as sim
 from mos_monitor.model import AXES, MODELS, STATIONARY, all_constants, axis_margins
-from mos_monitor.settings import build_settings
+from mos_monitor.pipeline.settings import build_settings
 
 from test_replay_bags import TS, odometry_cdr
 

@@ -38,8 +38,8 @@ from typing import Mapping, Optional, Sequence, TextIO
 from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, PerturbationProfile, Subject
 from ..model import fsr as analytic
 from ..model import load_profiles
-from ..replay import AtomicFile, OutputError
-from ..settings import build_settings, package_config_dir, static_bounds
+from ..io.atomic import AtomicFile, OutputError
+from ..pipeline.settings import build_settings, package_config_dir, static_bounds
 from . import grid, sensitivity, threshold
 from .ocp import ACCURATE, FIRST_ORDER
 from .parallel import Progress
@@ -83,7 +83,7 @@ def load_configuration(params_files: Sequence[str],
     Raises:
         ConfigurationError: naming the parameter or profiles-file field that is wrong.
     """
-    from .. import rosconfig
+    from ..ros import rosconfig
     files = list(params_files) or [str(package_config_dir() / "mos_monitor.yaml")]
     rcl_args = [_PROG, "--ros-args", *(t for f in files for t in ("--params-file", f)), "--"]
     values = dict(rosconfig.read(rcl_args).values)

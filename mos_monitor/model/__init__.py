@@ -8,15 +8,12 @@ Inkol & Vallis (2019) adjusted dynamic margin of stability. Start with
 """
 
 from .errors import ConfigurationError
-from .kinematics import (
-    onset_crossing_time, peak_planned_velocity, planned_speed, planned_velocity,
-)
+from .kinematics import onset_crossing_time, peak_planned_velocity, planned_speed, planned_velocity
 from .margins import (
     AxisMargin, AxisMarginArrays, Bounds, MarginEvaluator, ModelMargins, axis_margins, bos, xcom,
 )
 from .perturbation import (
-    AXES, STATIONARY, AxisSchedule, CompiledSchedule, PerturbationProfile, Pulse,
-    SampledWaveform, pulses_from_pairs,
+    AXES, STATIONARY, AxisSchedule, CompiledSchedule, PerturbationProfile, Pulse, SampledWaveform, pulses_from_pairs,
 )
 from .profiles import load_profiles, parse_profiles
 from .subject import G, MODELS, PendulumConstants, Subject, all_constants

@@ -13,11 +13,7 @@ give only modest negative Hof margins.
 from .bag import TrialBag, read_trial_bag, sample_bag_trials, write_sample_bags, write_trial_bag
 from .cli import main
 from .defaults import (
-    ARRIVAL_JITTER_S, BOS_BACKWARD, BOS_FORWARD, BOS_LEFT, BOS_RIGHT, COM_NOISE_M,
-    DEFAULT_HEIGHT, DEFAULT_LEAD_S, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S,
-    EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M,
-    PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, SIM_DT, TOPICS, TORQUE_MODELS, TRIGGER_STAMP_NS,
-    VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, default_bounds, default_profiles_path, default_subject,
+    ARRIVAL_JITTER_S, BOS_BACKWARD, BOS_FORWARD, BOS_LEFT, BOS_RIGHT, COM_NOISE_M, DEFAULT_HEIGHT, DEFAULT_LEAD_S, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, SIM_DT, TOPICS, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, default_bounds, default_profiles_path, default_subject,
 )
 from .dynamics import ControllerParams, SteppingParams, open_loop_response
 from .trial import SimulatedTrial, perturbed_axes, simulate_session, simulate_trial

@@ -15,12 +15,14 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from .defaults import COM_NOISE_M, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, TOPICS
+from .defaults import (
+    COM_NOISE_M, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, TOPICS,
+)
 from .trial import SimulatedTrial, simulate_trial
 
 def _odometry(types, stamp_ns: int, child: str, pos: np.ndarray, vel: np.ndarray,
               pose_cov: np.ndarray, twist_cov: np.ndarray):
-    from ..bagwrite import header
+    from ..io.bagwrite import header
 
     Point = types["geometry_msgs/msg/Point"]
     Quaternion = types["geometry_msgs/msg/Quaternion"]
@@ -68,9 +70,9 @@ def write_trial_bag(
     little after their stamps (:data:`EVENT_LOG_DELAY_S`).
 
     Raises:
-        mos_monitor.bagwrite.OutputExistsError: ``path`` exists and ``force`` is false.
+        mos_monitor.io.bagwrite.OutputExistsError: ``path`` exists and ``force`` is false.
     """
-    from ..bagwrite import BagWriter, header
+    from ..io.bagwrite import BagWriter, header
 
     if isinstance(trials, SimulatedTrial):
         trials = [trials]
@@ -141,9 +143,9 @@ class TrialBag:
 
 def read_trial_bag(path: Union[str, Path]) -> TrialBag:
     """Decode a bag written by :func:`write_trial_bag` (directory or bare ``.mcap``), every
-    message whole (read by :mod:`mos_monitor.bagread`, decoded by rosbags' typestore)."""
-    from ..bagread import open_bag
-    from ..bagwrite import typestore
+    message whole (read by :mod:`mos_monitor.io.bagread`, decoded by rosbags' typestore)."""
+    from ..io.bagread import open_bag
+    from ..io.bagwrite import typestore
 
     def stamp(h) -> int:
         return int(h.stamp.sec) * 1_000_000_000 + int(h.stamp.nanosec)
@@ -195,7 +197,7 @@ def write_sample_bags(directory: Union[str, Path], *, force: bool = False,
 
     Nothing is written if any of the bags exists and ``force`` is false.
     """
-    from ..bagwrite import OutputExistsError
+    from ..io.bagwrite import OutputExistsError
 
     directory = Path(directory)
     if not force:

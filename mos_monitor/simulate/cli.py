@@ -19,8 +19,7 @@ from typing import Optional, Sequence
 from ..model import AXES, ConfigurationError, Subject, load_profiles
 from .bag import write_sample_bags, write_trial_bag
 from .defaults import (
-    ARRIVAL_JITTER_S, DEFAULT_HEIGHT, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, SAMPLE_BAGS,
-    TORQUE_MODELS, VELOCITY_FILTERS, default_profiles_path,
+    ARRIVAL_JITTER_S, DEFAULT_HEIGHT, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, SAMPLE_BAGS, TORQUE_MODELS, VELOCITY_FILTERS, default_profiles_path,
 )
 from .trial import perturbed_axes, simulate_session
 
@@ -100,7 +99,7 @@ def describe(trial) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console script ``simulate``; returns the exit code (2 for usage errors)."""
-    from ..bagwrite import BagWriteError, OutputExistsError
+    from ..io.bagwrite import BagWriteError, OutputExistsError
 
     parser = _build_parser()
     try:

@@ -21,10 +21,7 @@ import numpy as np
 
 from ..model import AXES, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles
 from .defaults import (
-    ARRIVAL_JITTER_S, COM_NOISE_M, DEFAULT_LEAD_S, DEFAULT_RATE_HZ, DEFAULT_TAIL_S,
-    EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M,
-    PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ,
-    VELOCITY_FILTERS, WARMUP_S, default_bounds, default_profiles_path, default_subject,
+    ARRIVAL_JITTER_S, COM_NOISE_M, DEFAULT_LEAD_S, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, WARMUP_S, default_bounds, default_profiles_path, default_subject,
 )
 from .dynamics import ControllerParams, SteppingParams, _simulate_axis
 

@@ -7,7 +7,7 @@ line mean the same everywhere:
   :func:`program_args` is :func:`rclpy.utilities.remove_ros_args`); nothing here parses
   ``-r``, ``-p`` or a params file's values;
 * parameter values are what rcl gives the node as overrides, taken by declaring every
-  parameter of the table (:data:`mos_monitor.settings.PARAMETERS`) on the node
+  parameter of the table (:data:`mos_monitor.pipeline.settings.PARAMETERS`) on the node
   (:func:`declare_parameters`): ``lab_frame: y`` is a boolean and ``height: 2`` an integer for
   the node and the replay alike, with one message (:func:`type_error`);
 * topic names are :meth:`rclpy.node.Node.resolve_topic_name` (namespace, ``~``, remaps).
@@ -44,10 +44,9 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from .model import ConfigurationError, load_profiles
-from .settings import (
-    NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, ParamValue, build_settings,
-    check_value, package_config_dir,
+from ..model import ConfigurationError, load_profiles
+from ..pipeline.settings import (
+    NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, ParamValue, build_settings, check_value, package_config_dir,
 )
 
 __all__ = [
@@ -399,7 +398,7 @@ def read(args: Sequence[str],
 
     Raises:
         ConfigurationError: as :func:`declare_parameters`, and from
-            :func:`~mos_monitor.settings.build_settings`.
+            :func:`~mos_monitor.pipeline.settings.build_settings`.
     """
     node_kwargs = {"cli_args": list(node_args)} if node_args else {}
     for path in params_files(node_args):

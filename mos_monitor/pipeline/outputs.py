@@ -4,7 +4,7 @@ The live node publishes them, the replay writes them into its output bag and CSV
 the list from :func:`output_messages` and the bytes from :func:`encoder`, so that a topic, its
 type, the values it carries, the BoS polygon's corner order and the ``bos`` frame are written
 down here only. No ROS import: the messages are plain little-endian CDR
-(:mod:`mos_monitor.cdr`), which rclpy publishes as they are.
+(:mod:`mos_monitor.io.cdr`), which rclpy publishes as they are.
 
 A sample is first flattened into one vector (:class:`Layout`); each :class:`OutMsg` says where
 its values are in that vector.
@@ -16,8 +16,8 @@ import struct
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from . import cdr
-from .model import MODELS
+from ..io import cdr
+from ..model import MODELS
 from .monitor import AXIS_DIRECTIONS, MonitorSample
 from .settings import MonitorSettings
 
@@ -93,7 +93,7 @@ class Layout:
                                                         if self.detail else 0)
 
     def build(self, sample: MonitorSample) -> list:
-        """The vector of one :class:`~mos_monitor.monitor.MonitorSample`."""
+        """The vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
         vec: list = []
         extend, append = vec.extend, vec.append
         for m, s in zip(sample.margins, sample.step):

@@ -1,6 +1,6 @@
 """What the live node reports on /diagnostics, as plain records (no ROS import).
 
-:class:`DiagnosticsReporter` looks at a :class:`~mos_monitor.monitor.Monitor` once per period
+:class:`DiagnosticsReporter` looks at a :class:`~mos_monitor.pipeline.monitor.Monitor` once per period
 and returns :class:`StatusRecord` items: (level, name, message, key/values). The node turns each
 into a ``diagnostic_msgs/DiagnosticStatus``; a test or another driver can read them as they are.
 
@@ -8,7 +8,7 @@ Two statuses are reported:
 
 ``mos_monitor: inputs``
     Input rates over the last period (CoM, platform), message counts, and every kind of bad
-    input seen so far (:data:`~mos_monitor.monitor.FAULTS`): total count, count in the last
+    input seen so far (:data:`~mos_monitor.pipeline.monitor.FAULTS`): total count, count in the last
     period, the human-readable text and the last detail. The message names the faults of the
     last period. Level: ERROR when CoM samples arrived but none could be computed in the last
     period (e.g. the platform stream is missing or stale); WARN when some input was rejected in
@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
-from .model import MODELS
+from ..model import MODELS
 from .monitor import FAULTS, Monitor
 
 #: Level values, the same bytes as ``diagnostic_msgs/DiagnosticStatus``.

@@ -3,7 +3,7 @@
 The CoM and the platform come from independent drivers, so the platform sample that belongs
 to a CoM sample (the same stamp, or the two that bracket it) may arrive before or after it.
 :class:`PlatformTrack` holds the platform samples in stamp order and answers
-:meth:`PlatformTrack.state_at`; :class:`~mos_monitor.monitor.Monitor` makes a CoM sample wait
+:meth:`PlatformTrack.state_at`; :class:`~mos_monitor.pipeline.monitor.Monitor` makes a CoM sample wait
 (bounded) until :meth:`PlatformTrack.covers` its stamp. No ROS import.
 """
 

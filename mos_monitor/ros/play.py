@@ -18,7 +18,7 @@ the node treats as a new session (it resets its filters and trial state).
 
 The ROS arguments (``--ros-args ... [--]``, e.g. topic remaps) are rcl's: the context is
 initialised with them and the own options are what :func:`rclpy.utilities.remove_ros_args`
-leaves (:mod:`mos_monitor.rosconfig`).
+leaves (:mod:`mos_monitor.ros.rosconfig`).
 Exit codes: 0 done (or stopped with Ctrl-C / SIGTERM), 2 usage error, 3 the bag was damaged
 (cut off, a chunk lost, or messages that do not decode) and only what could be read was
 played, 4 the bag or a topic cannot be used.
@@ -34,9 +34,10 @@ import sys
 import time
 from typing import Callable, Optional
 
-from . import cdr, rosconfig
-from .bagread import BagError, open_bag
-from .model import ConfigurationError
+from ..io import cdr
+from . import rosconfig
+from ..io.bagread import BagError, open_bag
+from ..model import ConfigurationError
 
 EXIT_OK, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE = 0, 2, 3, 4
 #: Default of --max-gap, s of bag time.

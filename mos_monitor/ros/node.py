@@ -1,6 +1,6 @@
 """The live margin-of-stability node (DESIGN §2): a thin ROS driver over :class:`Monitor`.
 
-Messages in → plain numbers → :class:`~mos_monitor.monitor.Monitor` → messages out. All model
+Messages in → plain numbers → :class:`~mos_monitor.pipeline.monitor.Monitor` → messages out. All model
 math lives in the Monitor and the model core, so that the bag replay, which calls the same
 Monitor, gives the same numbers for the same bag.
 
@@ -22,7 +22,7 @@ Executor: a SingleThreadedExecutor (or the EventsExecutor with ``--executor even
 ``spin_once(timeout_sec=0.1)`` until SIGINT or SIGTERM sets a flag, so Ctrl-C and SIGTERM stop
 the node within ~0.1 s with exit code 0. Never the MultiThreadedExecutor: in rclpy 7.1.6 it
 drops most messages (shared ROS_ON_PYPI.md). The command line, the params files and the
-parameters are read by rcl (:mod:`mos_monitor.rosconfig`, shared with the replay); an invalid
+parameters are read by rcl (:mod:`mos_monitor.ros.rosconfig`, shared with the replay); an invalid
 configuration, a params file with no section for this node or an unknown parameter name ends the
 process with exit code 2 and one line naming it.
 """
@@ -52,13 +52,14 @@ from rclpy.qos import (
 )
 from std_msgs.msg import Bool, Float64, Header
 
-from . import cdr, rosconfig
-from .diagnostics import DiagnosticsReporter, StatusRecord
-from .model import MODELS, ConfigurationError
-from .diagnostics import BENIGN_FAULTS
-from .monitor import FAULTS, Monitor, MonitorSample
-from .outputs import BOOL, FLOAT64, POINT, POLYGON, Layout, encoder, output_messages
-from .settings import (
+from ..io import cdr
+from . import rosconfig
+from ..pipeline.diagnostics import DiagnosticsReporter, StatusRecord
+from ..model import MODELS, ConfigurationError
+from ..pipeline.diagnostics import BENIGN_FAULTS
+from ..pipeline.monitor import FAULTS, Monitor, MonitorSample
+from ..pipeline.outputs import BOOL, FLOAT64, POINT, POLYGON, Layout, encoder, output_messages
+from ..pipeline.settings import (
     NODE_NAME, SPECS, MonitorSettings, build_settings, check_value, static_bounds,
 )
 
@@ -92,7 +93,7 @@ _BOS_PARAMS = ("bos.forward", "bos.backward", "bos.left", "bos.right")
 # Deserializing a nav_msgs/Odometry into a Python message costs ~45-57 µs (its two 36-double
 # covariance arrays); the node needs 8 numbers and a string from it, twice per sample (CoM and
 # platform). Every subscription is raw, and the messages are read with the replay's reader
-# (mos_monitor.cdr): the same numbers in both drivers, and bytes that cannot be decoded are an
+# (mos_monitor.io.cdr): the same numbers in both drivers, and bytes that cannot be decoded are an
 # input fault (counted, logged) rather than an error inside rclpy's executor.
 
 #: (topic, message type) of each input, by the role the Monitor counts it under.
@@ -116,7 +117,7 @@ def _raw_sender(pub) -> Callable[[bytes], None]:
 
 
 class Publications:
-    """The node's publishers, one per topic of :func:`~mos_monitor.outputs.output_messages`,
+    """The node's publishers, one per topic of :func:`~mos_monitor.pipeline.outputs.output_messages`,
     and for each possible primary model the plan of one sample: (topic, encoder) pairs.
 
     Messages go out as CDR bytes built by the encoders the replay's output bag uses too (about
@@ -186,20 +187,20 @@ def _guarded(method: Callable) -> Callable:
 class MonitorNode(Node):
     """The ``mos_monitor`` node.
 
-    Its parameters are declared from the table (:func:`mos_monitor.rosconfig.declare_parameters`)
+    Its parameters are declared from the table (:func:`mos_monitor.ros.rosconfig.declare_parameters`)
     and take rcl's values: params files and ``-p`` of the context's arguments and of
     ``cli_args``, and ``parameter_overrides``.
 
     Args:
         params_files: the ``--params-file`` paths of the process's command line
-            (:func:`mos_monitor.rosconfig.params_files`); each must have a section for this node.
+            (:func:`mos_monitor.ros.rosconfig.params_files`); each must have a section for this node.
             Those of ``cli_args`` are checked too.
         **kwargs: passed to :class:`rclpy.node.Node` (e.g. ``context``, or
             ``parameter_overrides`` in tests).
 
     Raises:
         ConfigurationError: an invalid parameter value or an unknown parameter name, naming it;
-            :class:`~mos_monitor.rosconfig.CommandLineError`: a params file that has no section
+            :class:`~mos_monitor.ros.rosconfig.CommandLineError`: a params file that has no section
             for this node.
     """
 
@@ -534,7 +535,7 @@ class _OptionParser(argparse.ArgumentParser):
 
 def program_options(own: Sequence[str]) -> argparse.Namespace:
     """The node's own options, from the arguments that are not ROS arguments
-    (:func:`mos_monitor.rosconfig.program_args` without the program name): ``--executor``.
+    (:func:`mos_monitor.ros.rosconfig.program_args` without the program name): ``--executor``.
 
     Raises:
         CommandLineError: an unknown option or executor.
@@ -566,7 +567,7 @@ def start(args: Sequence[str]) -> tuple[MonitorNode, argparse.Namespace]:
 
     Raises:
         ConfigurationError: anything wrong with the command line, a params file or a parameter
-            (:func:`mos_monitor.rosconfig.describe` words it); the context is then shut down.
+            (:func:`mos_monitor.ros.rosconfig.describe` words it); the context is then shut down.
     """
     options = program_options(rosconfig.program_args(args)[1:])
     context = rosconfig.init_context(args)

@@ -34,8 +34,8 @@ from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
-from .model import MODELS, PerturbationProfile
-from .model.kinematics import peak_planned_velocity
+from ..model import MODELS, PerturbationProfile
+from ..model.kinematics import peak_planned_velocity
 
 #: Seconds after the profile's last acceleration that the window still covers.
 POST_WINDOW_S = 1.0

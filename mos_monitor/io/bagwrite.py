@@ -2,7 +2,7 @@
 
 Used by the trial simulator for the sample bags and by the replay tool for its output bag::
 
-    from mos_monitor.bagwrite import BagWriter, header, time_msg
+    from mos_monitor.io.bagwrite import BagWriter, header, time_msg
 
     with BagWriter("out/trial_07", force=False) as bag:
         bag.add_topic("/mos_monitor/margin/min", "std_msgs/msg/Float64")

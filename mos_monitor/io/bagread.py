@@ -3,7 +3,7 @@ what can be salvaged when it is not.
 
 One API for every consumer (the replay tool, the real-time ``play`` tool)::
 
-    from mos_monitor.bagread import open_bag, BagError
+    from mos_monitor.io.bagread import open_bag, BagError
 
     bag = open_bag("bags/small_backward")          # a bag directory or a bare .mcap
     print(bag.topics)                              # {"/com": TopicInfo(...), ...}

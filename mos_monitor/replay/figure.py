@@ -25,7 +25,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .model import MODELS, PerturbationProfile
+from ..model import MODELS, PerturbationProfile
 
 #: Plot window: seconds before the first planned acceleration ...
 BEFORE_S = 1.0
@@ -98,7 +98,7 @@ def select_side(profile: Optional[PerturbationProfile], axes: Sequence[str]) -> 
     the forward margin ξ+ is the one that shrinks (Fig. 2A). With two moving axes, the one with
     the larger first acceleration. Without a profile: the upper side of the first axis.
     """
-    from .monitor import AXIS_DIRECTIONS
+    from ..pipeline.monitor import AXIS_DIRECTIONS
     best = None
     if profile is not None:
         for axis, schedule in profile.axes.items():

@@ -18,7 +18,7 @@ and the replay's report): a bad sample publishes nothing rather than a wrong num
 
 Time alignment: a CoM sample is computed with the platform state **at its own stamp**: the
 platform sample of the same stamp, or the interpolation between the platform samples just
-before and after it (:class:`~mos_monitor.pairing.PlatformTrack`). The two streams come from
+before and after it (:class:`~mos_monitor.pipeline.pairing.PlatformTrack`). The two streams come from
 independent drivers and arrive in either order, so a CoM sample whose later platform
 neighbour has not arrived yet waits for it, up to ``platform.max_wait`` of receive time. Only
 past that deadline is the platform extrapolated from its newest sample (counted as
@@ -26,7 +26,7 @@ past that deadline is the platform extrapolated from its newest sample (counted 
 ``platform.timeout`` away (``platform_stale``). The trial and BoS a sample is computed for
 are those in force when it *arrived*, so waiting changes no number but the platform state.
 
-Stamps are checked against the receive clock (:class:`~mos_monitor.stamps.StampGuard`): a
+Stamps are checked against the receive clock (:class:`~mos_monitor.pipeline.stamps.StampGuard`): a
 stamp far ahead of its stream's time line, or going back, is rejected without becoming the
 reference for the samples after it.
 """
@@ -39,9 +39,9 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
 
-from .model import MODELS, Bounds, ConfigurationError, MarginEvaluator, ModelMargins
-from .model.kinematics import onset_crossing_time
-from .model.perturbation import STATIONARY, PerturbationProfile
+from ..model import MODELS, Bounds, ConfigurationError, MarginEvaluator, ModelMargins
+from ..model.kinematics import onset_crossing_time
+from ..model.perturbation import STATIONARY, PerturbationProfile
 from .pairing import EXTRAPOLATED, PlatformTrack
 from .settings import MonitorSettings
 from .stamps import StampGuard, Verdict
@@ -250,7 +250,7 @@ class Monitor:
     """The margin-of-stability pipeline for one stream of trials.
 
     Args:
-        settings: validated configuration (:func:`~mos_monitor.settings.build_settings`).
+        settings: validated configuration (:func:`~mos_monitor.pipeline.settings.build_settings`).
         emit: called with every computed :class:`MonitorSample`, in CoM stamp order, from
             within whichever input call completed it.
     """

@@ -2,7 +2,7 @@
 
 :data:`PARAMETERS` lists every parameter with its type, default, unit and range. The node and
 the replay declare each one from this table on a ROS node and take the values rcl gives it
-(:mod:`mos_monitor.rosconfig`), so that both read a params file alike. :func:`build_settings`
+(:mod:`mos_monitor.ros.rosconfig`), so that both read a params file alike. :func:`build_settings`
 turns a complete set of values into a :class:`MonitorSettings`, raising
 :class:`~mos_monitor.model.ConfigurationError` naming the parameter that is wrong.
 
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
 
-from .model import (
+from ..model import (
     AXES, MODELS, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles,
 )
 
@@ -223,7 +223,7 @@ def check_value(name: str, value: Any) -> ParamValue:
 
 def package_config_dir() -> Path:
     """``config/`` of this package: the installed share directory, else the source tree's."""
-    source = Path(__file__).resolve().parents[1] / "config"
+    source = Path(__file__).resolve().parents[2] / "config"
     try:
         from ament_index_python.packages import get_package_share_directory
         share = Path(get_package_share_directory(NODE_NAME)) / "config"

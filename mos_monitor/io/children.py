@@ -1,0 +1,129 @@
+"""Writer processes forked beside the replay: their signals and how they ended."""
+
+from __future__ import annotations
+
+import os
+import signal
+import traceback
+from pathlib import Path
+from typing import Optional
+
+
+from .atomic import OutputError
+
+
+#
+# The CSV writer and the figures run in forked children. They never print: Ctrl-C is the
+# parent's to handle (it then kills its children and removes their temporaries), SIGTERM ends a
+# child at once and quietly, and a child says how it ended through a pipe, which the parent
+# turns into one line (:func:`child_outcome`).
+
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def start_child(process) -> None:
+    """Start a forked child with SIGINT and SIGTERM blocked, so that neither reaches the child
+    before it has set its own handlers (:func:`child_signals`); the parent gets any that came
+    meanwhile as soon as the child has started."""
+    if not hasattr(signal, "pthread_sigmask"):
+        process.start()
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        process.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def child_signals() -> None:
+    """First thing in a forked child: ignore Ctrl-C, die quietly on SIGTERM (not the parent's
+    handler, which it inherited)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
+def failure(exc: BaseException) -> tuple:
+    """A child's failure as plain data: a write error (disk full, permissions) or a bug."""
+    if isinstance(exc, OSError):
+        return ("oserror", exc.strerror or str(exc))
+    return ("bug", "".join(traceback.format_exception(exc)))
+
+
+class ChildError(RuntimeError):
+    """A bug in a child process (exit 1); the message holds the child's traceback."""
+
+
+def child_outcome(status: Optional[tuple], exitcode: Optional[int], what: str, path: Path
+                   ) -> None:
+    """Raise for a child that did not end well: :class:`OutputError` for a write error or a
+    child killed, KeyboardInterrupt for one stopped by SIGINT/SIGTERM (the run is being
+    stopped), :class:`ChildError` for a bug."""
+    if status is not None and status[0] == "ok":
+        return
+    if status is not None and status[0] == "oserror":
+        raise OutputError(f"{path}: cannot write the {what}: {status[1]}")
+    if status is not None:
+        raise ChildError(f"the {what} process failed:\n{status[1]}")
+    if exitcode is not None and -exitcode in STOP_SIGNALS:
+        # stopped with the rest of its process group: the run is being stopped (and the
+        # parent's own signal, still to come, must not cut its cleanup short)
+        STOP.stopping()
+        raise Terminated if -exitcode == signal.SIGTERM else KeyboardInterrupt
+    how = (f"was killed by {signal.Signals(-exitcode).name}" if exitcode is not None
+           and exitcode < 0 else f"ended unexpectedly (exit code {exitcode})")
+    raise OutputError(f"{path}: the {what} process {how}; the {what} was not written")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: handled like Ctrl-C (exit 130), and said so."""
+
+
+class StopSignals:
+    """The handler of SIGINT and SIGTERM in the replay's main process (installed by
+    :func:`main`): the first one raises (KeyboardInterrupt, :class:`Terminated`), so that
+    unfinished outputs are discarded on the way out; the next one is ignored, so that this
+    cleanup (kill the children, remove the temporaries: bounded) is not cut short and leaves
+    nothing behind; a third ends the process at once (temporaries may then remain). Children
+    set their own handlers (:func:`child_signals`, :func:`_worker_init`)."""
+
+    def __init__(self) -> None:
+        self.signum: Optional[int] = None
+        self.ignored = 0
+        self.prog, self.exit_code = "replay", 130
+
+    def __call__(self, signum, frame) -> None:
+        if self.signum is None:
+            self.signum = signum
+            raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+        self.ignored += 1
+        if self.ignored >= 2:
+            os.write(2, f"{self.prog}: stopped at once; temporary files (.*.tmp-*) may remain "
+                        "in the output folder\n".encode())
+            os._exit(self.exit_code)
+
+    def stopping(self) -> None:
+        """The run is stopping (for whatever reason): ignore the signals still to come."""
+        if self.signum is None:
+            self.signum = 0
+
+    def install(self, prog: str, exit_code: int) -> tuple:
+        """Install for program ``prog`` (a third signal ends it with ``exit_code``); returns
+        the previous handlers (for :meth:`restore`)."""
+        self.prog, self.exit_code = prog, exit_code
+        self.signum = None
+        self.ignored = 0
+        return signal.signal(signal.SIGINT, self), signal.signal(signal.SIGTERM, self)
+
+    @staticmethod
+    def restore(previous: tuple) -> None:
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGTERM, previous[1])
+
+
+STOP = StopSignals()
+
+
+def stopped(exc: BaseException) -> str:
+    return "stopped by SIGTERM" if isinstance(exc, Terminated) else "interrupted"

@@ -1,0 +1,132 @@
+"""The per-sample CSV, formatted in a forked child process while the bag streams on."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..pipeline.outputs import Layout
+from .atomic import AtomicFile
+from .children import child_outcome, child_signals, failure, start_child
+
+
+def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps: np.ndarray,
+                    times: np.ndarray, trials: np.ndarray, values: np.ndarray) -> str:
+    """CSV lines of a batch of samples. ``times`` is NaN where no trial was running (the
+    ``t_trial_s`` field is then empty). Floats as ``%.17g`` (they read back bit-exact)."""
+    rows = values[:, columns].tolist()
+    out = []
+    append = out.append
+    for stamp, t, trial, row in zip(stamps.tolist(), times.tolist(), trials.tolist(), rows):
+        if t == t:
+            append(fmt % (stamp, t, *row, trial))
+        else:
+            append(fmt_no_trial % (stamp, "", *row, trial))
+    return "".join(out)
+
+
+def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial: str,
+               columns: list[int]) -> None:
+    """The CSV formatter process: batches in, lines to ``path``; says 'ok' or the error."""
+    child_signals()
+    # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
+    # sees end-of-file (and the child ends) if the parent dies without saying goodbye
+    parent_end.close()
+    try:
+        with open(path, "w", encoding="utf-8", newline="") as f:
+            f.write(header)
+            while True:
+                item = conn.recv()
+                if item is None:
+                    break
+                f.write(format_csv_rows(fmt, fmt_no_trial, columns, *item))
+        status = ("ok",)
+    except EOFError:              # the parent is gone: nobody to tell
+        return
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, never printed here
+        status = failure(exc)
+    try:
+        conn.send(status)
+    except OSError:
+        pass
+
+
+class CsvSink:
+    """The per-sample CSV, written batch by batch under a temporary name.
+
+    Formatting floats is the most expensive step of the replay after the Monitor itself
+    (~0.35 µs per number), so where a child process can be forked the batches are formatted
+    and written there, on the other core, while the bag streams on; otherwise (no fork, or
+    inside a --jobs worker) here. The bytes are the same either way.
+    """
+
+    def __init__(self, path: Path, *, force: bool, layout: Layout, parallel: bool) -> None:
+        self.file = AtomicFile(path, force=force)
+        header = layout.csv_header()
+        self.fmt, self.fmt_no_trial, self.columns = layout.csv_format()
+        self.child = None
+        self.conn = None
+        if parallel:
+            import multiprocessing
+            if "fork" in multiprocessing.get_all_start_methods() and \
+                    not multiprocessing.current_process().daemon:
+                ctx = multiprocessing.get_context("fork")
+                parent, child = ctx.Pipe()
+                self.file.f.close()
+                # the child gets only the CSV's value columns, in CSV order
+                self.child = ctx.Process(target=_csv_child, daemon=True, args=(
+                    child, parent, str(self.file.tmp), header, self.fmt, self.fmt_no_trial,
+                    list(range(len(self.columns)))))
+                start_child(self.child)
+                child.close()
+                self.conn = parent
+        if self.child is None:
+            self.file.f.write(header)
+
+    def add_batch(self, stamps: np.ndarray, times: np.ndarray, trials: np.ndarray,
+                  values: np.ndarray) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.send((stamps, times, trials, values[:, self.columns]))
+                return
+            except (BrokenPipeError, EOFError, OSError):
+                self._finish()      # raises with the child's reason
+        self.file.f.write(format_csv_rows(self.fmt, self.fmt_no_trial, self.columns, stamps,
+                                          times, trials, values))
+
+    def _finish(self) -> None:
+        if self.child is None:
+            return
+        child, conn = self.child, self.conn
+        status = None
+        try:
+            conn.send(None)
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+        try:
+            status = conn.recv()     # 'ok', or the error the child sent before it ended
+        except (EOFError, OSError):
+            pass
+        child.join()
+        self.child = self.conn = None
+        conn.close()
+        child_outcome(status, child.exitcode, "CSV", self.file.path)
+
+    def prepare(self) -> None:
+        """Every row written (the child has ended well); nothing is renamed yet."""
+        self._finish()
+        self.file.prepare()
+
+    def commit(self) -> Path:
+        self.prepare()
+        return self.file.commit()
+
+    def abort(self) -> None:
+        if self.child is not None:
+            self.child.kill()
+            self.child.join()
+            self.child = None
+            self.conn.close()
+        self.file.abort()

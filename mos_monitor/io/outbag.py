@@ -1,0 +1,293 @@
+"""The replay's output bag: the node's output topics for every sample, packed chunk by chunk."""
+
+from __future__ import annotations
+
+import collections
+import struct
+import zlib
+from io import BytesIO
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from . import cdr
+from ..pipeline.outputs import BOS_FRAME, OutMsg, bos_corners, encode
+from .atomic import OutputError
+
+
+class _ChunkPacker:
+    """Builds MCAP chunks of fixed-size message records with numpy and hands them to the
+    rosbags MCAP storage writer that a BagWriter opened (its file, chunk list and counters).
+
+    One sample = one record per output message, always the same bytes except the stamps and
+    values, so a chunk of n samples is an (n × row) byte array: a template row broadcast,
+    then one strided assignment per variable field. The message index of each channel is
+    arithmetic (row offset + record offset). Input messages copied through (``--copy-inputs``)
+    are appended as raw records to the same chunk.
+    """
+
+    def __init__(self, bag, messages: list[OutMsg], copy_topics: Sequence[str]) -> None:
+        writer = bag.rosbags_writer                    # rosbags Writer
+        storage = writer.storage                       # rosbags McapWriter
+        self.bag, self.writer, self.storage = bag, writer, storage
+        self.ids = [bag.connection_id(m.topic) for m in messages]
+        self.topics = [m.topic for m in messages]
+        self.copy_ids = {t: bag.connection_id(t) for t in copy_topics}
+        self.compression = storage.compression
+        self.compressor = storage.compressor
+        template = bytearray()
+        fields = []      # (byte offset, kind, source)
+        rec_offsets = []
+        for m, cid in zip(messages, self.ids):
+            data = encode(m, 0, _ZeroVec())
+            start = len(template)
+            rec_offsets.append(start)
+            template += struct.pack("<BQHIQQ", 0x05, 22 + len(data), cid, 0, 0, 0) + data
+            fields.append((start + 15, "stamps", None))
+            d = start + 31
+            if m.kind == "f64":
+                fields.append((d + 4, "f64", m.src))
+            elif m.kind == "bool":
+                fields.append((d + 4, "u8", m.src))
+            else:
+                fields.append((d + 4, "sec", None))
+                fields.append((d + 8, "nsec", None))
+                head = cdr.header_size(BOS_FRAME)
+                if m.kind == "point":
+                    base = d + head + ((4 - head) & 7)
+                    for j, src in enumerate(m.src):
+                        self._const_or_field(template, fields, base + 8 * j, src, "f64")
+                else:
+                    base = d + head + ((-head) & 3) + 4
+                    for j, (sx, sy) in enumerate(bos_corners(m.src)):
+                        self._const_or_field(template, fields, base + 12 * j, sx, "f32")
+                        self._const_or_field(template, fields, base + 12 * j + 4, sy, "f32")
+        self.row = len(template)
+        self.template = np.frombuffer(bytes(template), dtype=(np.void, self.row))[0]
+        # one structured dtype over the whole row: each variable field typed at its (unaligned)
+        # offset, so that filling a field for n samples is one strided 1-D copy
+        types = {"stamps": "<u8", "f64": "<f8", "f32": "<f4", "u8": "u1", "sec": "<i4",
+                 "nsec": "<u4"}
+        names, formats, offsets, self.fields = [], [], [], []
+        for k, (offset, kind, src) in enumerate(fields):
+            if kind == "stamps":       # log time and publish time, both the sample's stamp
+                for j in (0, 8):
+                    names.append(f"f{len(names)}")
+                    formats.append("<u8")
+                    offsets.append(offset + j)
+                    self.fields.append((names[-1], kind, src))
+                continue
+            names.append(f"f{len(names)}")
+            formats.append(types[kind])
+            offsets.append(offset)
+            self.fields.append((names[-1], kind, src))
+        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                               "itemsize": self.row})
+        self.rec_offsets = np.array(rec_offsets, dtype=np.uint64)
+        self.raw = bytearray()
+        self.raw_index: dict[int, list[tuple[int, int]]] = collections.defaultdict(list)
+        self.raw_min = 2**63 - 1
+        self.raw_max = 0
+        self._flushed_pending = False
+
+    @staticmethod
+    def _const_or_field(template: bytearray, fields: list, offset: int, src, kind: str) -> None:
+        if isinstance(src, int):
+            fields.append((offset, kind, src))
+        else:
+            fmt = "<d" if kind == "f64" else "<f"
+            struct.pack_into(fmt, template, offset, float(src))
+
+    @staticmethod
+    def compatible(bag) -> bool:
+        """True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
+        writer = getattr(bag, "rosbags_writer", None)
+        storage = getattr(writer, "storage", None)
+        chunk = getattr(storage, "chunk", None)
+        return (type(storage).__name__ == "McapWriter"
+                and all(hasattr(storage, a) for a in ("bio", "chunks", "channel_stats",
+                                                     "message_start_time", "message_end_time",
+                                                     "close_chunk", "compression", "compressor"))
+                and all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time",
+                                                   "message_end_time"))
+                and all(hasattr(writer, a) for a in ("counts", "min_timestamp", "max_timestamp"))
+                and getattr(writer, "compression_mode", None) is not None
+                and getattr(writer.compression_mode, "name", "") in ("NONE", "STORAGE"))
+
+    def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
+        """One chunk of samples: stamps (uint64, ns) and their vectors (one row each)."""
+        self.flush(stamps, values)
+
+    def copy(self, topic: str, log_time: int, raw: bytes) -> None:
+        cid = self.copy_ids[topic]
+        self.raw_index[cid].append((log_time, len(self.raw)))
+        self.raw += struct.pack("<BQHIQQ", 0x05, 22 + len(raw), cid, 0, log_time, log_time)
+        self.raw += raw
+        if log_time < self.raw_min:
+            self.raw_min = log_time
+        if log_time > self.raw_max:
+            self.raw_max = log_time
+        if len(self.raw) > (1 << 20):
+            self.flush()
+
+    def _pack_samples(self, stamps: np.ndarray, values: np.ndarray) -> bytes:
+        n = len(stamps)
+        arr = np.empty(n, dtype=self.dtype)
+        arr.view((np.void, self.row))[:] = self.template
+        sec = nsec = None
+        for name, kind, src in self.fields:
+            if kind == "stamps":
+                arr[name] = stamps
+            elif kind == "f64" or kind == "f32":
+                arr[name] = values[:, src]
+            elif kind == "u8":
+                arr[name] = values[:, src] != 0.0
+            elif kind == "sec":
+                if sec is None:
+                    sec = (stamps // 1_000_000_000).astype("<i4")
+                arr[name] = sec
+            elif kind == "nsec":
+                if nsec is None:
+                    nsec = (stamps % 1_000_000_000).astype("<u4")
+                arr[name] = nsec
+        return arr.tobytes()
+
+    def flush(self, stamps: Optional[np.ndarray] = None,
+              values: Optional[np.ndarray] = None) -> None:
+        """Write one chunk: the samples given (if any) and the copied input messages so far."""
+        n = 0 if stamps is None else len(stamps)
+        if not n and not self.raw:
+            return
+        storage, writer = self.storage, self.writer
+        if not self._flushed_pending:
+            # rosbags keeps the schema and channel records in its pending chunk: write it first
+            # so that they precede every message (a chunk without messages has times 0, 0)
+            pending = storage.chunk
+            if pending.bio.tell():
+                if not pending.msgs:
+                    pending.message_start_time = pending.message_end_time = 0
+                storage.close_chunk()
+            self._flushed_pending = True
+        index: list[tuple[int, bytes]] = []
+        parts = []
+        start, end = 2**63 - 1, 0
+        counts: dict[int, int] = collections.Counter()
+        if n:
+            parts.append(self._pack_samples(stamps, values))
+            # min/max, not first/last: after a monitor restart the stamps go back in a batch
+            start, end = int(stamps.min()), int(stamps.max())
+            rows = np.arange(n, dtype=np.uint64) * np.uint64(self.row)
+            entries = np.empty((n, 2), dtype="<u8")
+            entries[:, 0] = stamps
+            for cid, off in zip(self.ids, self.rec_offsets):
+                entries[:, 1] = rows + off
+                index.append((cid, entries.tobytes()))
+                counts[cid] += n
+        base = sum(len(p) for p in parts)
+        if self.raw:
+            parts.append(bytes(self.raw))
+            start, end = min(start, self.raw_min), max(end, self.raw_max)
+            for cid, items in self.raw_index.items():
+                index.append((cid, b"".join(struct.pack("<QQ", t, base + o) for t, o in items)))
+                counts[cid] += len(items)
+        records = b"".join(parts)
+        data = self.compressor(records) if self.compression else records
+        comp = self.compression.encode()
+        body = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
+                + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(data)))
+        bio = storage.bio
+        chunk_start = bio.tell()
+        bio.write(struct.pack("<BQ", 0x06, len(body) + len(data)))
+        bio.write(body)
+        bio.write(data)
+        chunk_end = bio.tell()
+        offsets = []
+        merged: dict[int, list[bytes]] = collections.defaultdict(list)
+        for cid, entries in index:
+            merged[cid].append(entries)
+        for cid in sorted(merged):
+            entries = b"".join(merged[cid])
+            offsets.append((cid, bio.tell()))
+            bio.write(struct.pack("<BQHI", 0x07, 6 + len(entries), cid, len(entries)))
+            bio.write(entries)
+        rec = BytesIO()
+        rec.write(struct.pack("<QQQQ", start, end, chunk_start, chunk_end - chunk_start))
+        rec.write(struct.pack("<I", 10 * len(offsets)))
+        for cid, off in offsets:
+            rec.write(struct.pack("<HQ", cid, off))
+        rec.write(struct.pack("<Q", bio.tell() - chunk_end))
+        rec.write(struct.pack("<I", len(comp)) + comp)
+        rec.write(struct.pack("<QQ", len(data), len(records)))
+        storage.chunks.append(rec)
+        storage.message_start_time = min(storage.message_start_time, start)
+        storage.message_end_time = max(storage.message_end_time, end)
+        writer.min_timestamp = min(writer.min_timestamp, start)
+        writer.max_timestamp = max(writer.max_timestamp, end)
+        by_id = {cid: topic for topic, cid in zip(self.topics, self.ids)}
+        by_id.update({cid: topic for topic, cid in self.copy_ids.items()})
+        for cid, c in counts.items():
+            storage.channel_stats[cid] = storage.channel_stats.get(cid, 0) + c
+            writer.counts[cid] = writer.counts.get(cid, 0) + c
+            self.bag.counts[by_id[cid]] = self.bag.counts.get(by_id[cid], 0) + c
+        self.raw = bytearray()
+        self.raw_index = collections.defaultdict(list)
+        self.raw_min, self.raw_max = 2**63 - 1, 0
+
+
+class _ZeroVec:
+    """A vector that is 0.0 everywhere (to lay out a record's template)."""
+
+    def __getitem__(self, index: int) -> float:
+        return 0.0
+
+
+class OutputBag:
+    """The replay's output bag: a :class:`~mos_monitor.io.bagwrite.BagWriter` plus the fast
+    chunk packer (or, if the packer cannot attach, one ``write_raw`` per message)."""
+
+    def __init__(self, path: Path, *, force: bool, messages: list[OutMsg],
+                 copy_topics: dict[str, str], fast: bool = True) -> None:
+        from .bagwrite import BagWriter, BagWriteError, OutputExistsError
+        try:
+            self.bag = BagWriter(path, force=force)
+        except OutputExistsError as exc:
+            raise OutputError(str(exc)) from None
+        except (BagWriteError, OSError) as exc:
+            raise OutputError(f"{path}: cannot write the output bag: {exc}") from None
+        self.messages = messages
+        self.copy_topics = set(copy_topics)
+        try:
+            for m in messages:
+                self.bag.add_topic(m.topic, m.msgtype, transient_local=(m.kind == "bool"))
+            for topic, msgtype in copy_topics.items():
+                self.bag.add_topic(topic, msgtype)
+        except Exception as exc:
+            self.bag.abort()
+            raise OutputError(f"{path}: cannot declare the output topics: {exc}") from None
+        self.packer = _ChunkPacker(self.bag, messages, list(copy_topics)) \
+            if fast and _ChunkPacker.compatible(self.bag) else None
+        self.fast = self.packer is not None
+
+    def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
+        """A batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
+        if self.packer is not None:
+            self.packer.add_batch(stamps, values)
+            return
+        for stamp, vec in zip(stamps.tolist(), values.tolist()):
+            for m in self.messages:
+                self.bag.write_raw(m.topic, stamp, encode(m, stamp, vec))
+
+    def copy(self, topic: str, log_time: int, raw: bytes) -> None:
+        if self.packer is not None:
+            self.packer.copy(topic, log_time, raw)
+        else:
+            self.bag.write_raw(topic, log_time, raw)
+
+    def close(self) -> Path:
+        if self.packer is not None:
+            self.packer.flush()
+        return self.bag.close()
+
+    def abort(self) -> None:
+        self.bag.abort()

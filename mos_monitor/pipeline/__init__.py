@@ -1,0 +1,10 @@
+"""The per-sample pipeline both drivers share (no ROS import).
+
+* :mod:`.monitor` — :class:`~.monitor.Monitor`: messages in arrival order → one
+  :class:`~.monitor.MonitorSample` per computed CoM sample (all three models);
+* :mod:`.pairing` — the platform state at a CoM sample's own stamp;
+* :mod:`.stamps` — which stamps fit their stream's time line;
+* :mod:`.settings` — the parameter table (types, defaults, units, ranges) and its validation;
+* :mod:`.outputs` — the outputs of one sample, declared once (topics, values, CDR bytes);
+* :mod:`.diagnostics` — what the node reports on /diagnostics, as plain records.
+"""

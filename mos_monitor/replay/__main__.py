@@ -1,0 +1,7 @@
+"""``python -m mos_monitor.replay``: the ``replay`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

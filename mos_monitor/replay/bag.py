@@ -1,0 +1,250 @@
+"""Replaying one bag: check its topics, stream it through the Monitor, commit the outputs."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+
+from ..io.bagread import BagError, open_bag
+from ..model import ConfigurationError
+from ..pipeline.monitor import FAULTS, Monitor
+from ..pipeline.outputs import POINT, POLYGON, Layout, output_messages
+from ..pipeline.settings import build_settings
+from .summary import TrialResult, format_table, write_csv
+from ..io.atomic import AtomicFile, OutputError
+from ..io.csvout import CsvSink
+from ..io.outbag import OutputBag
+from .constants import (
+    EXIT_OK, EXIT_OUTPUT, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_USAGE, HEADER, INPUT_TOPICS, InputError, ODOMETRY, SIM_STEP_TOPIC,
+)
+from .run import _stream
+
+
+@dataclass
+class Job:
+    """Everything a worker needs to replay one bag (picklable)."""
+
+    bag: str
+    stem: str
+    out_dir: str
+    overrides: dict
+    topics: dict       # name as the node writes it -> resolved topic (rosconfig.read)
+    profile: Optional[str]
+    force: bool
+    copy_inputs: bool
+    figure: bool
+    all_figures: bool
+    csv_detail: bool = False
+    fast_writer: bool = True
+    parallel_csv: bool = True
+
+
+@dataclass
+class BagResult:
+    """What replaying one bag gave."""
+
+    bag: str
+    stem: str
+    code: int = EXIT_OK
+    lines: list[str] = field(default_factory=list)
+    trials: list[TrialResult] = field(default_factory=list)
+    outputs: list[str] = field(default_factory=list)
+    samples: int = 0
+    computed: int = 0
+    seconds: float = 0.0
+
+
+def output_paths(out_dir: Path, stem: str, figure: bool) -> dict[str, Path]:
+    """The per-bag outputs (figures beyond the first trial are named at run time)."""
+    paths = {"bag": out_dir / f"{stem}_mos", "csv": out_dir / f"{stem}.csv",
+             "summary_csv": out_dir / f"{stem}_summary.csv",
+             "summary_txt": out_dir / f"{stem}_summary.txt"}
+    if figure:
+        paths["figure"] = out_dir / f"{stem}.png"
+    return paths
+
+
+def _check_topics(bag, roles: dict[str, tuple[str, tuple[str, ...], bool]]) -> None:
+    """Raise InputError naming the topic if a required one is missing or has a wrong type."""
+    known = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(bag.topics.items())) or "none"
+    for role, (topic, types, required) in roles.items():
+        info = bag.topics.get(topic)
+        if info is None:
+            if required:
+                raise InputError(
+                    f"no topic {topic} ({role}) in the bag; it has: {known}. Remap with "
+                    f"-r {role}:=/the/topic")
+            continue
+        if info.msgtype not in types:
+            raise InputError(f"topic {topic} ({role}) has type {info.msgtype or '(no schema)'}, "
+                             f"expected {' or '.join(types)}")
+        if info.encoding and info.encoding != "cdr":
+            raise InputError(f"topic {topic} ({role}) is encoded as {info.encoding!r}, not cdr")
+        if required and info.count == 0:
+            raise InputError(f"topic {topic} ({role}) has no messages")
+
+
+def replay_bag(job: Job) -> BagResult:
+    """Replay one bag; never raises for bad input (the code and lines say what happened)."""
+    result = BagResult(job.bag, job.stem)
+    t_start = time.perf_counter()
+    try:
+        _replay(job, result)
+    except (InputError, BagError) as exc:
+        result.code = EXIT_UNUSABLE
+        result.lines.append(f"{job.bag}: unusable: {exc}")
+    except OutputError as exc:
+        result.code = EXIT_OUTPUT
+        result.lines.append(f"{job.bag}: {exc}")
+    except ConfigurationError as exc:
+        result.code = EXIT_USAGE
+        result.lines.append(f"{job.bag}: invalid configuration: {exc.field}: {exc.reason}")
+    except OSError as exc:      # disk full, permissions, ... (bad input data is a BagError)
+        where = Path(exc.filename) if isinstance(exc.filename, str) else None
+        writing = where is None or inside(where, Path(job.out_dir))
+        result.code = EXIT_OUTPUT if writing else EXIT_UNUSABLE
+        result.lines.append(f"{job.bag}: cannot {'write the outputs' if writing else 'read'}: "
+                            f"{exc.strerror or exc}" + (f" ({where})" if where else ""))
+    result.seconds = time.perf_counter() - t_start
+    return result
+
+
+def _replay(job: Job, result: BagResult) -> None:
+    overrides = dict(job.overrides)
+    settings = build_settings(overrides)
+    com_type = POINT if settings["com.msg_type"] == "point" else ODOMETRY
+    topics = {role: job.topics[name] for role, name in INPUT_TOPICS.items()
+              if name != SIM_STEP_TOPIC}
+    step_topic = job.topics[SIM_STEP_TOPIC]
+    onset_platform = settings["onset.source"] == "platform"
+    out_dir = Path(job.out_dir)
+    paths = output_paths(out_dir, job.stem, job.figure)
+
+    with open_bag(job.bag) as bag:
+        report = bag.report
+        trigger = bag.topics.get(topics["trial_start"])
+        has_trigger = trigger is not None and trigger.count != 0
+        _check_topics(bag, {
+            "com": (topics["com"], (com_type,), True),
+            "platform": (topics["platform"], (ODOMETRY,), True),
+            "trial_start": (topics["trial_start"], (HEADER,), False),
+            "bos_markers": (topics["bos_markers"], (POLYGON,), False),
+            "sim step": (step_topic, (HEADER,), False),
+        })
+        if not has_trigger and not (onset_platform and settings.profile is not None):
+            raise InputError(
+                f"no trigger: topic {topics['trial_start']} is missing or empty, so the "
+                "perturbation schedule has no time zero. Remap it (-r trial_start:=/topic), or "
+                "detect the onset from the platform: --profile NAME -p onset.source:=platform")
+        if not report.complete:
+            result.lines.append(f"{job.bag}: the input is damaged; salvaging:")
+        messages = output_messages(settings, Layout.of(settings, job.csv_detail),
+                                   job.topics.__getitem__)
+        copy_topics = {}
+        if job.copy_inputs:
+            from ..io.bagwrite import typestore
+            known = typestore().types
+            for t, info in sorted(bag.topics.items()):
+                if info.msgtype in known and info.encoding in ("cdr", ""):
+                    copy_topics[t] = info.msgtype
+                else:
+                    kind = info.msgtype or "no schema"
+                    result.lines.append(f"  --copy-inputs: not copying {t} ({kind}, "
+                                        f"{info.encoding}): not a ROS 2 Jazzy CDR type")
+        for t in copy_topics:
+            if t in {m.topic for m in messages}:
+                raise InputError(f"--copy-inputs: input topic {t} is also an output topic")
+        writers: list = []
+        try:
+            out = OutputBag(paths["bag"], force=job.force, messages=messages,
+                            copy_topics=copy_topics, fast=job.fast_writer)
+            writers.append(out)
+            csv = CsvSink(paths["csv"], force=job.force,
+                          layout=Layout.of(settings, job.csv_detail), parallel=job.parallel_csv)
+            writers.append(csv)
+            stats = _stream(job, settings, bag, topics, step_topic, out, csv, result, writers)
+        except BaseException:
+            for w in writers:
+                w.abort()
+            raise
+        # -- what was read ------------------------------------------------------------------
+        bad = stats["undecodable"]
+        lost = not report.complete or bad
+        if lost:
+            result.lines.extend("  " + line for line in report.summary().splitlines())
+            for topic, n in bad.items():
+                result.lines.append(f"  {topic}: {n} message{'s' if n != 1 else ''} could not "
+                                    "be decoded (skipped)")
+        if result.computed == 0:
+            for w in writers:
+                w.abort()
+            raise InputError("no CoM sample could be computed" + _fault_text(stats["monitor"]))
+        if lost:
+            for trial in result.trials:
+                note = "input salvaged: see the replay's report"
+                trial.note = f"{trial.note}; {note}" if trial.note else note
+            _rewrite_summaries(writers, result.trials)
+        outputs = []
+        try:
+            # first every output complete (children done, buffers written: where a full disk
+            # or a failed child shows), then the renames, so that a bag's outputs are put in
+            # place together or not at all (the output bag writes its last bytes as it closes)
+            for w in writers:
+                if not isinstance(w, OutputBag):
+                    w.prepare()
+            for w in writers:
+                outputs.append(w.close() if isinstance(w, OutputBag) else w.commit())
+        except BaseException:
+            # an output could not be put in place (it appeared meanwhile, the disk filled):
+            # remove the temporaries of those not yet committed; the ones already renamed
+            # are complete files and stay, and the message lists them
+            for w in writers[len(outputs):]:
+                w.abort()
+            result.outputs.extend(str(p) for p in outputs)
+            raise
+        result.outputs.extend(str(p) for p in outputs)
+        if lost:
+            result.code = EXIT_SALVAGED
+    rejected = result.samples - result.computed
+    line = (f"{job.bag}: {result.samples} CoM samples, {result.computed} computed"
+            f"{f', {rejected} rejected' if rejected else ''}; {len(result.trials)} trial"
+            f"{'s' if len(result.trials) != 1 else ''}")
+    result.lines.insert(0, line)
+    if rejected:
+        result.lines.append("  rejected:" + _fault_text(stats["monitor"]))
+    if not out.fast:
+        result.lines.append("  note: output bag written message by message (the fast packer "
+                            "could not attach to this rosbags version)")
+
+
+def _rewrite_summaries(writers: list, trials: list[TrialResult]) -> None:
+    """Write the (not yet committed) per-bag summary files again, e.g. with notes added."""
+    for w in writers:
+        if isinstance(w, AtomicFile) and w.path.name.endswith("_summary.csv"):
+            w.f.seek(0)
+            w.f.truncate()
+            write_csv(w.f, trials)
+        elif isinstance(w, AtomicFile) and w.path.name.endswith("_summary.txt"):
+            w.f.seek(0)
+            w.f.truncate()
+            w.f.write(format_table(trials) + "\n")
+
+
+def _fault_text(monitor: Monitor) -> str:
+    parts = []
+    for name, fault in monitor.faults.items():
+        if fault.count:
+            detail = f" ({fault.last_detail})" if fault.last_detail else ""
+            parts.append(f" {fault.count} × {name}: {FAULTS[name]}{detail}")
+    return ";".join(parts) if parts else ""
+
+
+def inside(path: Path, directory: Path) -> bool:
+    try:
+        path.resolve().relative_to(directory.resolve())
+        return True
+    except ValueError:
+        return False

@@ -1,0 +1,307 @@
+"""The ``replay`` command: options, configuration, the bags, the summary over all of them."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import traceback
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+
+from ..io.bagread import BagError, discover_bags
+from ..model import ConfigurationError
+from ..pipeline.outputs import Layout, output_messages
+from ..ros.rosconfig import describe, params_files, read, split_ros_args
+from ..pipeline.settings import MonitorSettings, build_settings, package_config_dir
+from .summary import format_table, write_csv
+from ..io.atomic import AtomicFile, OutputError, OutputLock
+from ..io.children import STOP, STOP_SIGNALS, child_signals, stopped
+from .bag import BagResult, Job, inside, output_paths, replay_bag
+from .constants import (
+    EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_UNUSABLE, EXIT_USAGE, INPUT_TOPICS, PROG, UsageError,
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # exit 2 with one line, no traceback
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description=(
+        "Replay rosbag2 bags through the mos_monitor computation: margins of stability of "
+        "every model per CoM sample (CSV + output bag), a per-trial summary like Table 4 of "
+        "Inkol & Vallis (2019), and a figure like its Fig. 2A."),
+        epilog="Exit codes: 0 ok, 2 usage/configuration, 3 input salvaged partially, 4 input "
+               "unusable, 5 output exists or unwritable or the output folder is in use by another "
+               "replay, 1 internal error, 130 interrupted (Ctrl-C, SIGTERM). "
+               "The node's own command line is accepted too: --ros-args --params-file F "
+               "-r a:=b -p name:=value [--].")
+    p.add_argument("bags", nargs="+", metavar="BAG",
+                   help="rosbag2 bag directory, .mcap/.db3 file, or a folder of bags")
+    p.add_argument("-o", "--out", default="replay_out", metavar="DIR",
+                   help="output directory (default: ./replay_out)")
+    p.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                   help="parameters YAML of the node (default: the package's "
+                        "config/mos_monitor.yaml); may be repeated, later files win")
+    p.add_argument("-r", "--remap", action="append", default=[], metavar="NAME:=TOPIC",
+                   help="remap an input or output topic, e.g. -r com:=/mocap/com")
+    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="set a parameter (YAML value), e.g. -p model:=sh")
+    p.add_argument("--profile", metavar="NAME",
+                   help="perturbation profile of every trial (default: each trigger's frame_id)")
+    p.add_argument("--force", action="store_true", help="replace existing outputs")
+    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                   help="bags processed in parallel (default 1)")
+    p.add_argument("--copy-inputs", action="store_true",
+                   help="copy the input bag's topics into the output bag")
+    p.add_argument("--no-figure", action="store_true", help="do not draw figures")
+    p.add_argument("--all-figures", action="store_true",
+                   help="draw every trial (<stem>_trial<N>.png), not only the first")
+    p.add_argument("--csv-detail", action="store_true",
+                   help="also write each model's xcom and adjusted BoS bounds to the CSV")
+    p.add_argument("-q", "--quiet", action="store_true", help="print only the summary table "
+                   "and errors")
+    return p
+
+
+def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
+    """The replay's own options, and the command line for rcl: ``args[0]`` the program, then
+    the ``--ros-args`` sections as given (so that they mean what they mean to the node); when
+    no params file is given at all, the package's ``config/mos_monitor.yaml`` first."""
+    ros, rest = split_ros_args(list(argv))
+    args = build_parser().parse_args(rest)
+    if args.jobs < 1:
+        raise UsageError("--jobs must be at least 1")
+    rcl_args = [PROG]
+    if not args.params_file and not params_files(ros):
+        rcl_args += ["--ros-args", "--params-file",
+                     str(package_config_dir() / "mos_monitor.yaml"), "--"]
+    return args, rcl_args + ros
+
+
+def own_ros_args(args: argparse.Namespace) -> list[str]:
+    """The replay's own ``-r``, ``--params-file`` and ``-p``, as the node's own ROS arguments
+    (``cli_args``): rcl applies a node's own arguments over the process's, so they override
+    the ``--ros-args`` sections; among them, files in order and then ``-p``."""
+    own = [t for r in args.remap for t in ("-r", r)]
+    own += [t for f in args.params_file for t in ("--params-file", f)]
+    own += [t for p in args.param for t in ("-p", p)]
+    return ["--ros-args", *own] if own else []
+
+
+def configuration(args: argparse.Namespace, rcl_args: Sequence[str]) -> tuple[dict, dict]:
+    """Parameter values (rcl's, then ``--profile``) and the resolved topic names, as plain data.
+
+    Read exactly as the node reads them (:func:`mos_monitor.ros.rosconfig.read`); the ROS context
+    is shut down when this returns, before any ``--jobs`` worker or child is forked.
+    """
+    def topic_names(settings: MonitorSettings) -> list[str]:
+        names = list(INPUT_TOPICS.values())
+        output_messages(settings, Layout.of(settings, args.csv_detail),
+                        lambda name: names.append(name) or name)
+        return names
+
+    config = read(rcl_args, topic_names, own_ros_args(args))
+    values = dict(config.values)
+    if args.profile is not None:
+        values["profile"] = args.profile
+    build_settings(values)  # --profile must name a profile
+    return values, dict(config.topics)
+
+
+def _unique_stems(bags: Sequence[Path]) -> list[str]:
+    """Output stems, one per bag, all different (``a``, ``a_2``, ...) and never ``summary``
+    (the name of the all-bags summary)."""
+    stems: list[str] = []
+    taken = {"summary"}
+    for bag in bags:
+        stem = bag.stem if bag.is_file() else bag.name
+        candidate, k = stem, 1
+        while candidate in taken:
+            k += 1
+            candidate = f"{stem}_{k}"
+        taken.add(candidate)
+        stems.append(candidate)
+    return stems
+
+
+def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
+    """The whole command; returns the exit code."""
+    stdout = stdout or sys.stdout
+    stderr = stderr or sys.stderr
+
+    def err(text: str) -> None:
+        print(f"{PROG}: {text}", file=stderr)
+
+    try:
+        args, rcl_args = parse_args(argv)
+        overrides, topics = configuration(args, rcl_args)
+    except UsageError as exc:
+        err(f"error: {exc}")
+        err("usage: replay BAG [BAG ...] [-o DIR] [--params-file F] [-r NAME:=TOPIC] "
+            "[-p NAME:=VALUE] [--profile NAME] [--force] [--jobs N] [--copy-inputs] "
+            "[--no-figure]  (replay --help)")
+        return EXIT_USAGE
+    except ConfigurationError as exc:
+        err(f"invalid configuration: {describe(exc)}")
+        return EXIT_USAGE
+    out_dir = Path(args.out)
+    try:
+        bags = []
+        for arg in args.bags:
+            found = discover_bags([arg])
+            if len(found) > 1 or found[0] != Path(arg):
+                # a folder: never take the outputs of an earlier run inside it for inputs
+                found = [b for b in found if not inside(b, out_dir)]
+            bags.extend(found)
+    except BagError as exc:
+        err(str(exc))
+        return EXIT_UNUSABLE
+    if not bags:
+        err(f"no bags to replay in {', '.join(args.bags)} (outputs under -o {out_dir} are never "
+            "taken for inputs)")
+        return EXIT_UNUSABLE
+    stems = _unique_stems(bags)
+    try:
+        lock = OutputLock(out_dir, [PROG, *argv]).acquire()
+    except OutputError as exc:
+        err(str(exc))
+        return EXIT_OUTPUT
+    try:
+        return _replay_all(args, bags, stems, out_dir, overrides, topics, stdout, stderr, err)
+    finally:
+        lock.release()
+
+
+def _replay_all(args: argparse.Namespace, bags: list[Path], stems: list[str], out_dir: Path,
+                overrides: dict, topics: dict, stdout, stderr, err: Callable[[str], None]
+                ) -> int:
+    """The bags into ``out_dir`` (whose lock this run holds); returns the exit code."""
+    figure = not args.no_figure
+    if not args.force:
+        existing = [str(p) for stem in stems for p in output_paths(out_dir, stem, figure).values()
+                    if p.exists()]
+        if figure and args.all_figures:
+            existing += [str(p) for stem in stems for p in sorted(
+                out_dir.glob(f"{stem}_trial*.png"))]
+        if len(bags) > 1:
+            existing += [str(out_dir / n) for n in ("summary.csv", "summary.txt")
+                         if (out_dir / n).exists()]
+        if existing:
+            err("outputs exist already (use --force to replace them): " + ", ".join(existing))
+            return EXIT_OUTPUT
+    jobs = [Job(str(b), s, str(out_dir), overrides, topics, args.profile, args.force,
+                args.copy_inputs, figure, args.all_figures, args.csv_detail)
+            for b, s in zip(bags, stems)]
+    results: list[BagResult] = []
+    try:
+        if args.jobs > 1 and len(jobs) > 1:
+            import multiprocessing
+            ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux")
+                                              else "spawn")
+            # the workers start with SIGINT and SIGTERM blocked, until _worker_init has set
+            # their own handlers (the pool's threads keep them blocked too: Python handles
+            # signals in the main thread only)
+            blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS) \
+                if hasattr(signal, "pthread_sigmask") else None
+
+            def unblock() -> None:      # inside the with: a signal now ends the pool too
+                if blocked is not None:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+            try:
+                pool = ctx.Pool(min(args.jobs, len(jobs)), initializer=_worker_init)
+            except BaseException:
+                unblock()
+                raise
+            with pool:
+                unblock()
+                for res in pool.imap(replay_bag, jobs):     # input order, whatever finishes first
+                    _print_result(res, args.quiet, stdout, stderr)
+                    results.append(res)
+        else:
+            for job in jobs:
+                res = replay_bag(job)
+                _print_result(res, args.quiet, stdout, stderr)
+                results.append(res)
+    except KeyboardInterrupt as exc:
+        # serial bags clean up after themselves; --jobs workers are killed by the pool, so
+        # their temporary files are removed here
+        STOP.stopping()
+        _remove_temporaries(out_dir, stems)
+        err(f"{stopped(exc)}; outputs of unfinished bags were discarded")
+        return EXIT_INTERRUPTED
+    trials = [t for r in results for t in r.trials]
+    code = max((r.code for r in results), default=EXIT_OK)
+    if trials:
+        print("", file=stdout)
+        print(format_table(trials), file=stdout)
+    if len(results) > 1:
+        try:
+            csv_out = AtomicFile(out_dir / "summary.csv", force=args.force)
+            write_csv(csv_out.f, trials)
+            txt_out = AtomicFile(out_dir / "summary.txt", force=args.force)
+            txt_out.f.write((format_table(trials) if trials else "no trials") + "\n")
+            csv_out.commit()
+            txt_out.commit()
+            if not args.quiet:
+                print(f"\nsummary of {len(results)} bags: {out_dir / 'summary.csv'}, "
+                      f"{out_dir / 'summary.txt'}", file=stdout)
+        except OutputError as exc:
+            err(str(exc))
+            code = max(code, EXIT_OUTPUT)
+    return code
+
+
+def _print_result(res: BagResult, quiet: bool, stdout, stderr) -> None:
+    stream = stderr if res.code not in (EXIT_OK,) else stdout
+    lines = res.lines if not quiet or res.code != EXIT_OK else []
+    stdout.flush()
+    for line in lines:
+        print(line, file=stream)
+    stream.flush()
+    if res.outputs and not quiet:
+        print("  wrote " + ", ".join(res.outputs), file=stdout)
+
+
+def _worker_init() -> None:
+    """--jobs workers: Ctrl-C is the parent's to handle; SIGTERM (the pool ending them) kills
+    them quietly, and the parent removes what they left (:func:`_remove_temporaries`)."""
+    child_signals()
+
+
+def _remove_temporaries(out_dir: Path, stems: Sequence[str]) -> None:
+    """Remove the temporary outputs (``.<name>.tmp-*``) of the given stems under ``out_dir``."""
+    import shutil
+    if not out_dir.is_dir():
+        return
+    for stem in stems:
+        for tmp in out_dir.glob(f".{stem}*.tmp-*"):
+            if tmp.is_dir():
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                tmp.unlink(missing_ok=True)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Console entry point ``replay``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    previous = STOP.install(PROG, EXIT_INTERRUPTED)
+    try:
+        return run(args)
+    except KeyboardInterrupt as exc:
+        print(f"{PROG}: {stopped(exc)}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception:  # a bug, not a user error: say so, with the traceback
+        print(f"{PROG}: internal error (please report it with the traceback below)",
+              file=sys.stderr)
+        traceback.print_exc()
+        return EXIT_INTERNAL
+    finally:
+        STOP.restore(previous)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,300 @@
+"""The message loop of one bag: every message, in log-time order, through one Monitor."""
+
+from __future__ import annotations
+
+import collections
+import math
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Optional
+
+import numpy as np
+
+from ..io import cdr
+from ..model import MODELS
+from ..pipeline.monitor import Monitor
+from ..pipeline.outputs import Layout
+from ..pipeline.settings import MonitorSettings
+from .summary import TrialResult, TrialTracker, format_table, write_csv
+from ..io.atomic import AtomicFile
+from ..io.csvout import CsvSink
+from ..io.outbag import OutputBag
+from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
+from .figure_output import FigureOutput, _Figure
+
+if TYPE_CHECKING:
+    from .bag import BagResult, Job
+
+
+def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: str,
+            out: OutputBag, csv: "CsvSink", result: BagResult, writers: list) -> dict:
+    """The hot loop: every message, in order, through one Monitor."""
+    run = _Run(job, settings, out, csv, writers)
+    run.stream(bag, topics, step_topic)
+    result.samples, result.computed = run.samples, run.computed
+    result.trials.extend(run.results)
+    result.lines.extend(run.lines)
+    # the per-bag summary files, next to the CSV
+    out_dir = Path(job.out_dir)
+    summary_csv = AtomicFile(out_dir / f"{job.stem}_summary.csv", force=job.force)
+    writers.append(summary_csv)
+    write_csv(summary_csv.f, result.trials)
+    if result.trials:
+        summary_txt = AtomicFile(out_dir / f"{job.stem}_summary.txt", force=job.force)
+        writers.append(summary_txt)
+        summary_txt.f.write(format_table(result.trials) + "\n")
+    return {"undecodable": run.undecodable, "monitor": run.monitor}
+
+
+@dataclass(eq=False)
+class _OpenTrial:
+    """A trial of the bag whose summary (and figure) is still being collected."""
+
+    trial: Any                       # the Monitor's TrialState
+    tracker: TrialTracker
+    wants_figure: bool
+    figure: Optional["_Figure"] = None
+
+
+class _Run:
+    """One bag through one :class:`Monitor`: the message loop and what it keeps meanwhile.
+
+    The Monitor emits each computed CoM sample (:meth:`_on_sample`), possibly a little after
+    the sample's own message (it waits for its platform partner), always in stamp order and
+    tagged with the trial it belongs to. A trial is registered when the Monitor begins it
+    (:meth:`_check_trial`) and finished when a sample of a later trial is emitted, or at the
+    end of the bag: so a trial whose samples were all rejected still has its summary row.
+    """
+
+    COM, PLATFORM, TRIGGER, MARKERS, STEP = 1, 2, 3, 4, 5
+
+    def __init__(self, job: Job, settings: MonitorSettings, out: OutputBag, csv: "CsvSink",
+                 writers: list) -> None:
+        self.job, self.settings, self.out, self.csv, self.writers = (
+            job, settings, out, csv, writers)
+        self.layout = layout = Layout.of(settings, job.csv_detail)
+        self.monitor = Monitor(settings, self._on_sample)
+        self.primary = MODELS[settings.primary]
+        self.min_index = [layout.min(k) for k in range(len(MODELS))]
+        self.step_index = [layout.step(k) for k in range(len(MODELS))]
+        self.build = layout.build
+        self.pack = struct.Struct(f"<{layout.size}d").pack  # the vector as float64 (flags 0/1)
+        self.figure_on = job.figure
+        self.out_dir = Path(job.out_dir)
+        self.b_stamps: list[int] = []
+        self.b_times: list[float] = []
+        self.b_trials: list[int] = []
+        self.b_packed: list[bytes] = []
+        self.ring_com: collections.deque = collections.deque(maxlen=RING)
+        self.ring_platform: collections.deque = collections.deque(maxlen=RING)
+        self.open: list[_OpenTrial] = []
+        self.seen_trial = self.monitor.trial
+        self.count = 0
+        self.steps: list[int] = []
+        self.last_trigger: Optional[tuple[str, int]] = None
+        self.lines: list[str] = []
+        self.figures: list[FigureOutput] = []
+        self.results: list[TrialResult] = []
+        self.samples = self.computed = 0
+        self.undecodable: dict[str, int] = collections.Counter()
+
+    # -- trials ---------------------------------------------------------------------------------
+
+    def _check_trial(self) -> None:
+        """Register the Monitor's current trial if it is new (after any call that may begin
+        one)."""
+        trial = self.monitor.trial
+        if trial is self.seen_trial:
+            return
+        self.seen_trial = trial
+        if trial.start_ns is None and not trial.suppressed:
+            return          # back to no trial (a reset): nothing to summarize
+        self.count += 1
+        note = ""
+        start = trial.start_ns
+        if trial.suppressed:
+            name, stamp = self.last_trigger or ("", 0)
+            note = f"trigger names unknown profile {name!r}: margins suppressed"
+            start = stamp
+        elif trial.profile is None:
+            note = "no profile armed (trigger without a name): static BoS (Δ = 0), NSh equals Hof"
+        else:
+            idle = [a for a, sch in trial.profile.axes.items()
+                    if not sch.is_empty and a not in self.settings.axes]
+            if idle:
+                note = (f"the profile moves the {' and '.join(idle)} axis, which is not enabled "
+                        "(axes.enabled): its margins are not computed")
+        tracker = TrialTracker(self.job.stem, self.count, start, trial.profile, self.primary,
+                               note, self.min_index, self.step_index)
+        for s in self.steps:
+            tracker.observe_step(s)
+        wants = self.figure_on and not trial.suppressed and (
+            self.count == 1 or self.job.all_figures)
+        self.open.append(_OpenTrial(trial, tracker, wants))
+
+    def _figure_of(self, entry: _OpenTrial) -> Optional["_Figure"]:
+        """The trial's figure collector, made (from the recent samples) when first needed."""
+        if entry.figure is None and entry.wants_figure:
+            entry.figure = _Figure(entry.tracker, self.settings, self.layout, self.ring_com,
+                                   self.ring_platform)
+        return entry.figure
+
+    def _finish(self, entry: _OpenTrial) -> None:
+        entry.tracker.rejected = entry.trial.rejected
+        res = entry.tracker.finish()
+        self.results.append(res)
+        fig = self._figure_of(entry)
+        if fig is None:
+            return
+        name = f"{self.job.stem}.png" if res.trial == 1 else \
+            f"{self.job.stem}_trial{res.trial}.png"
+        out = FigureOutput(self.out_dir / name, force=self.job.force)
+        self.writers.append(out)
+        running = [f for f in self.figures if f.running]
+        if len(running) >= MAX_FIGURE_CHILDREN:     # bounded: wait for the oldest
+            running[0].wait()
+        out.draw(fig, res, self.job.stem)
+        self.figures.append(out)
+
+    # -- samples --------------------------------------------------------------------------------
+
+    def _on_sample(self, sample) -> None:
+        """One computed CoM sample (the Monitor's ``emit``)."""
+        trial = sample.trial
+        open_ = self.open
+        while open_ and open_[0].trial.number < trial.number:
+            self._finish(open_.pop(0))      # no more samples of an earlier trial will come
+        entry = open_[0] if open_ and open_[0].trial is trial else None
+        self.computed += 1
+        vec = self.build(sample)
+        t = sample.t_trial
+        stamp = sample.stamp_ns
+        self.b_stamps.append(stamp)
+        self.b_times.append(math.nan if t is None else t)
+        self.b_trials.append(entry.tracker.index if entry is not None else 0)
+        self.b_packed.append(self.pack(*vec))
+        if len(self.b_packed) >= BATCH:
+            self.flush_batch()
+        if entry is not None and t is not None:
+            entry.tracker.add(t, vec)
+            fig = self._figure_of(entry)
+            if fig is not None and fig.window[0] <= t <= fig.window[1]:
+                fig.add_com(t, vec)
+        if self.figure_on:
+            self.ring_com.append((stamp, vec))
+
+    def flush_batch(self) -> None:
+        if not self.b_packed:
+            return
+        size = self.layout.size
+        stamps = np.array(self.b_stamps, dtype="<u8")
+        values = np.frombuffer(b"".join(self.b_packed), dtype="<f8").reshape(
+            len(self.b_packed), size)
+        self.out.add_batch(stamps, values)
+        self.csv.add_batch(stamps, np.array(self.b_times),
+                           np.array(self.b_trials, dtype=np.int64), values)
+        self.b_stamps.clear()
+        self.b_times.clear()
+        self.b_trials.clear()
+        self.b_packed.clear()
+
+    # -- the loop -------------------------------------------------------------------------------
+
+    def stream(self, bag, topics: dict, step_topic: str) -> None:
+        """Every message of the bag, in log-time order (the log time is the receive time)."""
+        COM, PLATFORM, TRIGGER, MARKERS, STEP = (self.COM, self.PLATFORM, self.TRIGGER,
+                                                 self.MARKERS, self.STEP)
+        kinds = {topics["com"]: COM, topics["platform"]: PLATFORM,
+                 topics["trial_start"]: TRIGGER, topics["bos_markers"]: MARKERS,
+                 step_topic: STEP}
+        out, monitor, undecodable = self.out, self.monitor, self.undecodable
+        copy_set = out.copy_topics
+        read = (set(kinds) & set(bag.topics)) | copy_set
+        point_input = self.settings["com.msg_type"] == "point"
+        com_decode = cdr.decode_point_stamped if point_input else cdr.decode_odometry
+        decode_odometry = cdr.decode_odometry
+        on_com, on_platform = monitor.on_com, monitor.on_platform
+        copy = out.copy if self.job.copy_inputs else None
+        figure_on = self.figure_on
+        ring_platform = self.ring_platform
+        profile_override = self.job.profile
+        for topic, _msgtype, log_time, raw in bag.messages(read):
+            if copy is not None and topic in copy_set:
+                copy(topic, log_time, raw)
+            kind = kinds.get(topic)
+            if kind == COM:
+                self.samples += 1
+                try:
+                    if point_input:
+                        stamp, frame, pos = com_decode(raw)
+                        vel = None
+                    else:
+                        stamp, frame, pos, vel = com_decode(raw)
+                except cdr.CdrError:
+                    undecodable[topic] += 1
+                    continue
+                on_com(stamp, frame, pos, vel, log_time)
+                if monitor.trial is not self.seen_trial:
+                    self._check_trial()
+            elif kind == PLATFORM:
+                try:
+                    stamp, frame, pos, vel = decode_odometry(raw)
+                except cdr.CdrError:
+                    undecodable[topic] += 1
+                    continue
+                on_platform(stamp, frame, pos, vel, log_time)
+                if monitor.trial is not self.seen_trial:
+                    self._check_trial()
+                if figure_on:
+                    ring_platform.append((stamp, vel))
+                    for entry in self.open:
+                        if entry.figure is not None:
+                            entry.figure.add_platform(stamp, vel)
+            elif kind == TRIGGER:
+                try:
+                    stamp, name = cdr.decode_header(raw)
+                except cdr.CdrError:
+                    undecodable[topic] += 1
+                    continue
+                self.last_trigger = (name, stamp)
+                refused = monitor.faults["trigger_implausible"].count
+                ok = monitor.on_trial_start(stamp, "" if profile_override else name, log_time)
+                self._check_trial()
+                if not ok and monitor.faults["trigger_implausible"].count > refused:
+                    self.lines.append(f"  trigger at {stamp} ns refused: "
+                                      f"{monitor.faults['trigger_implausible'].last_detail}")
+                elif not ok and monitor.trial.suppressed:
+                    self.lines.append(
+                        f"  trigger at {stamp} ns names unknown profile {name!r}; margins "
+                        "suppressed until the next trigger (use --profile NAME to override)")
+                elif not ok:
+                    self.lines.append(
+                        f"  trigger at {stamp} ns ignored: "
+                        f"{monitor.faults['onset_undetectable'].last_detail} "
+                        "(lower onset.velocity_threshold or use onset.source trigger)")
+            elif kind == MARKERS:
+                try:
+                    stamp, frame, points = cdr.decode_polygon_stamped(raw)
+                except cdr.CdrError:
+                    undecodable[topic] += 1
+                    continue
+                monitor.on_bos_markers(stamp, frame, points)
+            elif kind == STEP:
+                try:
+                    stamp, _ = cdr.decode_header(raw)
+                except cdr.CdrError:
+                    undecodable[topic] += 1
+                    continue
+                self.steps.append(stamp)
+                if len(self.steps) > 100:     # bounded: only recent steps can fall in a new trial
+                    del self.steps[:-100]
+                if self.open:
+                    self.open[-1].tracker.observe_step(stamp)
+        monitor.flush()                       # nothing waiting is lost at the end of the bag
+        self._check_trial()
+        while self.open:
+            self._finish(self.open.pop(0))
+        self.flush_batch()
+        for fig in self.figures:
+            fig.wait()
