@@ -2,7 +2,7 @@
 
 Run:  python bench/echo_node.py [--executor single|events] [--ros-args ...]
 
-Same executor and spin loop as mos_monitor (``mos_monitor.ros.node.spin_until_stopped``), same QoS
+Same executor and spin loop as mos_monitor (``mos_monitor.ros.executor.spin_until_stopped``), same QoS
 (sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
 topic names (``~/margin/min``; the benchmark remaps the node name and inputs so that it can run
 beside the real node). Like mos_monitor it pairs each CoM message with the platform message of
@@ -27,9 +27,8 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from mos_monitor.ros import rosconfig  # noqa: E402
-from mos_monitor.ros.node import (
-    StopFlag, input_qos, program_options, spin_until_stopped,
-)  # noqa: E402
+from mos_monitor.ros.executor import StopFlag, spin_until_stopped  # noqa: E402
+from mos_monitor.ros.node import input_qos, program_options  # noqa: E402
 
 BACKWARD_BOUND = -0.06
 

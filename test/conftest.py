@@ -2,7 +2,7 @@
 
 ROS tests talk over DDS. Each pytest session takes a ROS_DOMAIN_ID of its own (unless the caller
 already set one, as .ci/run does) and limits discovery to this machine, so that parallel test
-runs on one host never see each other's topics (see shared ROS_ON_PYPI.md: 136 of 137 messages
+runs on one host never see each other's topics (docs/performance.md: 136 of 137 messages
 crossed between two processes on the default domain).
 """
 

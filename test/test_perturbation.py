@@ -1,4 +1,4 @@
-"""The boundary shift Δ(t) of pulses and sampled waveforms (Eq. 13/14, DESIGN §1).
+"""The boundary shift Δ(t) of pulses and sampled waveforms (Eq. 13/14, docs/model.md).
 
     Δ(t) = (K/Ω) ∫_t^∞ e^{−Ω(s−t)} ẍb(s) ds
 

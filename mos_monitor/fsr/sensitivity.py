@@ -1,6 +1,6 @@
 """What ignoring the foot-ground shear changes: the NSh − Sh FSR difference of the paper's Fig. 3.
 
-The sweeps are the "Sh vs. NSh" rows of Table 3, with the corrections of DESIGN §1: a backward
+The sweeps are the "Sh vs. NSh" rows of Table 3, with the corrections listed in docs/model.md: a backward
 translation, acceleration p1 = −a on [0, d), deceleration +a on [d + δ, 2d + δ) (pulse duration
 d, interpulse delay δ), the CoM at 0.5 of the foot except in its own sweep; the magnitude row
 prints p1 ∈ [−1, ..., 3], meant as [−1, ..., −3] with p2 = −p1. For each setting the upper FSR

@@ -9,7 +9,7 @@ seconds relative to the trial start (the trigger). It is a sum of
   between the samples and zero outside [times[0], times[-1]]. Two samples may share a time to
   make a jump, so a square pulse is also a sampled waveform.
 
-The boundary shift (DESIGN §1) is
+The boundary shift (docs/model.md) is
 
     Δ(t) = (K/Ω) ∫_t^∞ e^{−Ω(s−t)} ẍb(s) ds,
 

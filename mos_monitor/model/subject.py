@@ -8,7 +8,7 @@ Nomenclature follows Inkol & Vallis (2019), Table 1:
 * ``body_mass`` (m): body mass *excluding the feet*, kg.
 * ``feet_mass`` (m_f): combined mass of both feet, kg.
 
-The three models (DESIGN §1):
+The three models (docs/model.md):
 
 * ``hof``  — Hof et al. (2005), static base of support: Ω = ω = √(g/ℓ), Δ ≡ 0.
 * ``nsh``  — moving BoS, no shear (Eq. 5): Ω = ω, K = 1.
@@ -148,7 +148,7 @@ class PendulumConstants:
 
     @classmethod
     def for_model(cls, model: str, subject: Subject) -> "PendulumConstants":
-        """The constants of ``model`` for ``subject`` (DESIGN §1, corrected Eq. 17)."""
+        """The constants of ``model`` for ``subject`` (docs/model.md: the corrected Eq. 17)."""
         if model == "hof":
             return cls("hof", math.sqrt(G / subject.ell), 0.0)
         if model == "nsh":

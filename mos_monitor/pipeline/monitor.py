@@ -1,50 +1,20 @@
-"""The per-sample pipeline shared by the live node and the bag replay (no ROS import).
-
-Both drivers turn messages into plain numbers and call the same methods of :class:`Monitor`
-in arrival order, each with the time the message was received (``recv_ns``: the node's
-steady clock live, the bag's log time in replay):
-
-* :meth:`Monitor.on_platform` — platform position/velocity in the lab frame;
-* :meth:`Monitor.on_com` — one CoM sample;
-* :meth:`Monitor.on_trial_start` — the trigger (time zero, optional profile name);
-* :meth:`Monitor.on_bos_markers` — optional foot markers;
-* :meth:`Monitor.poll` — time passes (the node's timer); :meth:`Monitor.flush` — the input
-  ends (end of the bag, the node stops).
-
-Every computed CoM sample goes, as one :class:`MonitorSample` (all three models), to the
-``emit`` callback given to the Monitor, in CoM stamp order. A sample that cannot be computed
-emits nothing; the reason is counted in :attr:`Monitor.faults` (and shown in the diagnostics
-and the replay's report): a bad sample publishes nothing rather than a wrong number.
-
-Time alignment: a CoM sample is computed with the platform state **at its own stamp**: the
-platform sample of the same stamp, or the interpolation between the platform samples just
-before and after it (:class:`~mos_monitor.pipeline.pairing.PlatformTrack`). The two streams come from
-independent drivers and arrive in either order, so a CoM sample whose later platform
-neighbour has not arrived yet waits for it, up to ``platform.max_wait`` of receive time. Only
-past that deadline is the platform extrapolated from its newest sample (counted as
-``platform_extrapolated``), or the sample dropped when that sample is further than
-``platform.timeout`` away (``platform_stale``). The trial and BoS a sample is computed for
-are those in force when it *arrived*, so waiting changes no number but the platform state.
-
-Stamps are checked against the receive clock (:class:`~mos_monitor.pipeline.stamps.StampGuard`): a
-stamp far ahead of its stream's time line, or going back, is rejected without becoming the
-reference for the samples after it.
-"""
+"""The per-sample pipeline shared by the live node and the bag replay (no ROS import)."""
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
-
-from ..model import MODELS, Bounds, ConfigurationError, MarginEvaluator, ModelMargins
+from ..model import MODELS, Bounds, ConfigurationError, MarginEvaluator
 from ..model.kinematics import onset_crossing_time
 from ..model.perturbation import STATIONARY, PerturbationProfile
 from .pairing import EXTRAPOLATED, PlatformTrack
 from .settings import MonitorSettings
 from .stamps import StampGuard, Verdict
+from .faults import FAULTS, Fault
+from .trial import Debounce, LostTriggerCheck, MonitorSample, OnsetWatch, TrialState
+from .velocity import VelocityEstimator
 
 #: Output names of the two directions of each axis: (upper bound side, lower bound side).
 AXIS_DIRECTIONS = {"sagittal": ("forward", "backward"), "frontal": ("left", "right")}
@@ -54,187 +24,6 @@ Vector3 = Sequence[float]
 #: CoM samples that may wait for their platform partner at once; beyond, the oldest is
 #: computed at once (as if its deadline had passed).
 MAX_WAITING = 1000
-
-#: Every fault the monitor counts, with the text the diagnostics show for it.
-FAULTS: dict[str, str] = {
-    "com_nonfinite": "CoM message with NaN or inf fields",
-    "com_stamp_backwards": "CoM stamp older than the previous one",
-    "com_stamp_duplicate": "CoM stamp equal to the previous one",
-    "com_stamp_ahead": "CoM stamp far ahead of the CoM stream's time line (a wild stamp)",
-    "com_frame": "CoM frame_id is not lab_frame",
-    "com_velocity_warmup": "CoM velocity not yet estimated (point input needs two samples)",
-    "platform_missing": "no platform sample received yet",
-    "platform_stale": "nearest platform sample further than platform.timeout",
-    "platform_extrapolated": "computed with the platform extrapolated from its nearest sample: "
-                             "none on the other side of the CoM stamp within platform.max_wait",
-    "platform_nonfinite": "platform message with NaN or inf fields",
-    "platform_stamp_backwards": "platform stamp not newer than the previous one",
-    "platform_stamp_ahead": "platform stamp far ahead of the platform stream's time line "
-                            "(a wild stamp)",
-    "platform_frame": "platform frame_id is not lab_frame",
-    "com_implausible": "CoM position or velocity beyond limits.* (a corrupted value?)",
-    "platform_implausible": "platform position or velocity beyond limits.* (a corrupted value?)",
-    "com_malformed": "com message that cannot be decoded",
-    "platform_malformed": "platform message that cannot be decoded",
-    "trial_start_malformed": "trial_start message that cannot be decoded",
-    "bos_markers_malformed": "bos_markers message that cannot be decoded",
-    "input_wrong_type": "a publisher of another message type on an input topic: its messages "
-                        "never arrive",
-    "input_qos_incompatible": "a publisher whose QoS cannot reach this subscription (e.g. best "
-                              "effort to a reliable one): its messages never arrive",
-    "platform_moved_without_trial": "the platform moved while no trial was running: a lost "
-                                    "trial_start? (trigger.motion_check)",
-    "trigger_unknown_profile": "trial_start names an unknown profile; margins suppressed until "
-                               "the next valid trigger",
-    "onset_undetectable": "trial_start names a profile whose movement never reaches "
-                          "onset.velocity_threshold; trigger ignored",
-    "trigger_implausible": "trial_start stamp too far from the input stamps "
-                           "(trigger.max_offset): trigger refused",
-    "trial_suppressed": "CoM sample during a trial whose profile is unknown",
-    "bos_markers_invalid": "bos_markers message unusable (frame, NaN, or not spanning an axis)",
-}
-
-#: Faults after which the sample is still computed (a warning, not a rejection).
-COMPUTED_FAULTS = frozenset({"platform_extrapolated"})
-
-
-class _Debounce:
-    """A flag that follows ``value`` only after ``n`` consecutive samples agree."""
-
-    __slots__ = ("n", "state", "run")
-
-    def __init__(self, n: int) -> None:
-        self.n, self.state, self.run = n, False, 0
-
-    def update(self, value: bool) -> bool:
-        if value == self.state:
-            self.run = 0
-        else:
-            self.run += 1
-            if self.run >= self.n:
-                self.state, self.run = value, 0
-        return self.state
-
-
-@dataclass(eq=False)
-class TrialState:
-    """One trial: its profile, time zero, step flags and running minimum per model.
-
-    A new one starts at every trigger (or detected onset) and at a reset; the state before the
-    first trigger is a trial too, with no start (static BoS). Compared by identity.
-    """
-
-    profile: Optional[PerturbationProfile] = None
-    start_ns: Optional[int] = None
-    suppressed: bool = False
-    #: per model: (ξmin, stamp_ns) of the lowest margin seen in this trial
-    minimum: list = field(default_factory=lambda: [(math.inf, 0)] * len(MODELS))
-    first_step_ns: Optional[int] = None
-    #: computed CoM samples of this trial (with a start)
-    samples: int = 0
-    #: CoM samples of this trial that could not be computed
-    rejected: int = 0
-    #: the debounced step flag of each model (a flag never carries over into the next trial)
-    debounce: list = field(default_factory=list)
-    #: 0 for the monitor's first trial state, then 1, 2, ... in the order they began
-    number: int = 0
-
-
-@dataclass(slots=True)
-class MonitorSample:
-    """What one CoM sample gives.
-
-    Attributes:
-        stamp_ns: the CoM sample's stamp, ns.
-        t_trial: time since the trial start, s, or None before the first trigger (static BoS).
-        position: CoM position relative to the platform on each enabled axis, m.
-        velocity: CoM velocity relative to the platform on each enabled axis, m/s.
-        margins: one :class:`ModelMargins` per model, in :data:`MODELS` order.
-        step: the debounced step-predicted flag per model, in :data:`MODELS` order.
-        primary: index of the primary model.
-        trial: the trial the sample belongs to (the one in force when it arrived).
-    """
-
-    stamp_ns: int
-    t_trial: Optional[float]
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-    margins: tuple[ModelMargins, ...]
-    step: tuple[bool, ...]
-    primary: int
-    trial: TrialState
-
-    @property
-    def primary_margins(self) -> ModelMargins:
-        return self.margins[self.primary]
-
-    @property
-    def step_predicted(self) -> bool:
-        """The primary model's debounced flag."""
-        return self.step[self.primary]
-
-
-@dataclass
-class Fault:
-    """Count and last occurrence of one kind of bad input."""
-
-    count: int = 0
-    last_stamp_ns: int = 0
-    last_detail: str = ""
-    since_report: int = 0
-
-
-@dataclass
-class OnsetWatch:
-    """Waiting for the platform to move (``onset.source: platform``).
-
-    Attributes:
-        profile: the profile whose first movement is awaited.
-        offset_s: trial time at which its planned speed reaches the threshold, s.
-        axes: (lab index, sign) of the axes the profile moves.
-        ready: the platform has been seen at rest since watching began (a platform still
-            moving at the end of the previous trial does not start the next one).
-    """
-
-    profile: PerturbationProfile
-    offset_s: float
-    axes: list
-    ready: bool = False
-
-
-class _VelocityEstimator:
-    """Causal CoM velocity from positions: backward difference, then a first-order low-pass.
-
-    The low-pass has time constant 1/(2π·fc); at low frequencies the estimate lags the true
-    velocity by about 1/(2π·fc) + dt/2.
-    """
-
-    __slots__ = ("tau", "last_ns", "last_pos", "vel")
-
-    def __init__(self, cutoff_hz: float) -> None:
-        self.tau = 1.0 / (2.0 * math.pi * cutoff_hz)
-        self.reset()
-
-    def reset(self) -> None:
-        self.last_ns: Optional[int] = None
-        self.last_pos: Optional[tuple[float, float, float]] = None
-        self.vel: Optional[list[float]] = None
-
-    def update(self, stamp_ns: int, pos: Vector3) -> Optional[list[float]]:
-        pos = (pos[0], pos[1], pos[2])
-        if self.last_ns is None or stamp_ns - self.last_ns > 500_000_000:
-            self.last_ns, self.last_pos, self.vel = stamp_ns, pos, None
-            return None
-        dt = (stamp_ns - self.last_ns) * 1e-9
-        raw = [(p - q) / dt for p, q in zip(pos, self.last_pos)]
-        if self.vel is None:
-            self.vel = raw
-        else:
-            alpha = dt / (dt + self.tau)
-            self.vel = [v + alpha * (r - v) for v, r in zip(self.vel, raw)]
-        self.last_ns, self.last_pos = stamp_ns, pos
-        return self.vel
-
 
 def _finite(*vectors: Vector3) -> bool:
     """True if every component is finite.
@@ -248,6 +37,23 @@ def _finite(*vectors: Vector3) -> bool:
 
 class Monitor:
     """The margin-of-stability pipeline for one stream of trials.
+
+    Both drivers turn messages into plain numbers and call :meth:`on_platform`,
+    :meth:`on_com`, :meth:`on_trial_start` and :meth:`on_bos_markers` in arrival order, each
+    with the time the message was received (``recv_ns``: the node's steady clock live, the
+    bag's log time in replay); :meth:`poll` when time passes, :meth:`flush` when the input
+    ends. Every computed CoM sample goes to ``emit`` as one :class:`MonitorSample` (all three
+    models), in CoM stamp order; a sample that cannot be computed emits nothing and its reason
+    is counted in :attr:`faults`: a bad sample publishes nothing rather than a wrong number.
+
+    Time alignment: a CoM sample is computed with the platform state at its own stamp
+    (:class:`~mos_monitor.pipeline.pairing.PlatformTrack`). A CoM sample whose later platform
+    neighbour has not arrived yet waits for it, up to ``platform.max_wait`` of receive time;
+    only past that is the platform extrapolated (``platform_extrapolated``), or the sample
+    dropped beyond ``platform.timeout`` (``platform_stale``). The trial and BoS a sample is
+    computed for are those in force when it arrived, so waiting changes no number but the
+    platform state. Stamps are checked against the receive clock
+    (:class:`~mos_monitor.pipeline.stamps.StampGuard`).
 
     Args:
         settings: validated configuration (:func:`~mos_monitor.pipeline.settings.build_settings`).
@@ -274,10 +80,6 @@ class Monitor:
         self._max_offset = settings["limits.offset"]
         self._max_com_velocity = settings["limits.com_velocity"]
         self._max_platform_velocity = settings["limits.platform_velocity"]
-        self._motion_check = (settings["trigger.motion_check"]
-                              if settings["onset.source"] == "trigger" else 0.0)
-        #: platform mode "trigger": a movement without a trial is being reported (hysteresis)
-        self._moving_untriggered = False
         #: called with (fault name, Fault) whenever a fault is counted (the node logs them)
         self.on_fault: Optional[Callable[[str, Fault], object]] = None
         self._com_guard = StampGuard()
@@ -287,8 +89,12 @@ class Monitor:
         self._held_trigger: Optional[tuple[int, str]] = None
         self._lab_frame = settings["lab_frame"]
         self._point_input = settings["com.msg_type"] == "point"
-        self._velocity = _VelocityEstimator(settings["com.velocity_cutoff"])
+        self._velocity = VelocityEstimator(settings["com.velocity_cutoff"])
         self._axes = [settings.lab_axes[a] for a in settings.axes]
+        threshold = settings["trigger.motion_check"]
+        #: onset.source "trigger": platform movement while no trial runs is a lost trigger
+        self._lost_trigger = (LostTriggerCheck(threshold, self._axes)
+                              if threshold and settings["onset.source"] == "trigger" else None)
         self._bounds = dict(settings.bounds)
         self._armed = settings.profile
         self._onset_from_platform = settings["onset.source"] == "platform"
@@ -367,7 +173,7 @@ class Monitor:
                    start_ns: Optional[int] = None, suppressed: bool = False) -> TrialState:
         self._trials_begun += 1
         return TrialState(profile=profile, start_ns=start_ns, suppressed=suppressed,
-                          debounce=[_Debounce(self._debounce_n) for _ in MODELS],
+                          debounce=[Debounce(self._debounce_n) for _ in MODELS],
                           number=self._trials_begun)
 
     # -- inputs ------------------------------------------------------------------------------
@@ -469,32 +275,11 @@ class Monitor:
         self._track.add(stamp_ns, pos, vel)
         if self._onset_from_platform:
             self._follow_onset(stamp_ns, vel)
-        elif self._motion_check:
-            self._check_motion(stamp_ns, vel)
+        elif self._lost_trigger is not None:
+            detail = self._lost_trigger.check(stamp_ns, vel, self.trial)
+            if detail:
+                self._fault("platform_moved_without_trial", stamp_ns, detail)
         return True
-
-    def _check_motion(self, stamp_ns: int, vel: tuple) -> None:
-        """Trigger mode: platform movement while no trial is running means a lost trigger
-        (reported once per movement: until the speed falls below half the threshold)."""
-        speed = math.sqrt(sum(vel[i] * vel[i] for i, _ in self._axes))
-        if self._moving_untriggered:
-            if speed < 0.5 * self._motion_check:
-                self._moving_untriggered = False
-            return
-        if speed <= self._motion_check:
-            return
-        trial = self.trial
-        if trial.start_ns is not None and trial.profile is not None:
-            end = trial.profile.end
-            if end is None or stamp_ns <= trial.start_ns + int(round((end + 2.0) * 1e9)):
-                return                  # the trial's own perturbation (or its settling)
-        self._moving_untriggered = True
-        what = ("no trigger received yet" if trial.start_ns is None else
-                "no profile armed for the trial" if trial.profile is None else
-                f"{(stamp_ns - trial.start_ns) * 1e-9:.1f} s after the trial's trigger")
-        self._fault("platform_moved_without_trial", stamp_ns,
-                    f"platform at {speed:.3f} m/s, {what}: a lost trial_start? the margins use "
-                    "the static BoS until the next trigger")
 
     def on_trial_start(self, stamp_ns: int, profile_name: str = "",
                        recv_ns: Optional[int] = None) -> bool:

@@ -324,7 +324,7 @@ def build_settings(
             f"{values['axes.forward']!r}; they must be perpendicular")
     axes = tuple(a for a in AXES if a in values["axes.enabled"])
     if "sagittal" not in axes:
-        # DESIGN §2/§3: ~/margin/forward, ~/margin/backward and their CSV columns always exist
+        # ~/margin/forward, ~/margin/backward and their CSV columns always exist (docs/node.md)
         raise ConfigurationError(
             "axes.enabled", "the sagittal axis is always computed; list it, and add 'frontal' "
             "for left/right margins")

@@ -1,30 +1,10 @@
-"""The live margin-of-stability node (DESIGN §2): a thin ROS driver over :class:`Monitor`.
+"""The live ``mos_monitor`` node: a thin ROS driver over the shared pipeline (docs/node.md).
 
-Messages in → plain numbers → :class:`~mos_monitor.pipeline.monitor.Monitor` → messages out. All model
-math lives in the Monitor and the model core, so that the bag replay, which calls the same
-Monitor, gives the same numbers for the same bag.
-
-Run:  ros2 run mos_monitor mos_monitor --ros-args --params-file config/mos_monitor.yaml
-
-Topics (remappable; ``~`` = ``/mos_monitor``):
-
-* in: ``com`` (nav_msgs/Odometry, or geometry_msgs/PointStamped with ``com.msg_type: point``),
-  ``platform`` (nav_msgs/Odometry), ``trial_start`` (std_msgs/Header), ``bos_markers``
-  (geometry_msgs/PolygonStamped);
-* out, one of each per computed CoM sample: ``~/margin/{forward,backward[,left,right],min}``
-  (std_msgs/Float64, the primary model), ``~/step_predicted`` (std_msgs/Bool, transient
-  local), ``~/xcom`` (geometry_msgs/PointStamped, frame ``bos``), ``~/bos``
-  (geometry_msgs/PolygonStamped, frame ``bos``) and, with ``compare_models``, every model
-  (the primary too) under ``~/hof``, ``~/nsh``, ``~/sh``: ``margin/*`` and ``step_predicted``;
-* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), every ``diagnostics.period`` s.
-
-Executor: a SingleThreadedExecutor (or the EventsExecutor with ``--executor events``) driven by
-``spin_once(timeout_sec=0.1)`` until SIGINT or SIGTERM sets a flag, so Ctrl-C and SIGTERM stop
-the node within ~0.1 s with exit code 0. Never the MultiThreadedExecutor: in rclpy 7.1.6 it
-drops most messages (shared ROS_ON_PYPI.md). The command line, the params files and the
-parameters are read by rcl (:mod:`mos_monitor.ros.rosconfig`, shared with the replay); an invalid
-configuration, a params file with no section for this node or an unknown parameter name ends the
-process with exit code 2 and one line naming it.
+Messages in → plain numbers → :class:`~mos_monitor.pipeline.monitor.Monitor` → the outputs of
+:mod:`mos_monitor.pipeline.outputs`. All model math lives in the Monitor and the model core, so
+that the replay, which calls the same Monitor, gives the same numbers for the same bag. The
+command line, params files and parameters are read by rcl (:mod:`mos_monitor.ros.rosconfig`);
+the executor and signals are :mod:`mos_monitor.ros.executor`'s.
 """
 
 from __future__ import annotations
@@ -32,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
-import signal
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
@@ -42,7 +21,6 @@ from geometry_msgs.msg import PointStamped, PolygonStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
-from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -54,6 +32,7 @@ from std_msgs.msg import Bool, Float64, Header
 
 from ..io import cdr
 from . import rosconfig
+from .executor import DEFAULT_EXECUTOR, EXECUTORS, StopFlag, spin_until_stopped
 from ..pipeline.diagnostics import DiagnosticsReporter, StatusRecord
 from ..model import MODELS, ConfigurationError
 from ..pipeline.diagnostics import BENIGN_FAULTS
@@ -79,9 +58,6 @@ def input_qos(reliable: bool) -> QoSProfile:
         durability=DurabilityPolicy.VOLATILE)
 
 
-#: Executors this node can run on (both single-threaded; see the module docstring).
-EXECUTORS = ("single", "events")
-DEFAULT_EXECUTOR = "events"
 #: Exit code for an invalid configuration.
 EXIT_CONFIG = 2
 
@@ -488,44 +464,7 @@ def _status_msg(record: StatusRecord, hardware_id: str) -> DiagnosticStatus:
     return status
 
 
-# -- process ----------------------------------------------------------------------------------
-
-def make_executor(kind: str = DEFAULT_EXECUTOR, context: Optional[Context] = None):
-    """A single-threaded executor: ``single`` (rclpy's SingleThreadedExecutor) or ``events``
-    (rclpy.experimental.EventsExecutor)."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    if kind == "single":
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)
-    raise ValueError(f"unknown executor {kind!r}; expected one of {EXECUTORS}")
-
-
-class StopFlag:
-    """SIGINT/SIGTERM handlers that only set a flag; the spin loop checks it every 0.1 s."""
-
-    def __init__(self) -> None:
-        self.signal: Optional[int] = None
-        self._previous = {}
-
-    def install(self) -> "StopFlag":
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def restore(self) -> None:
-        """Put the handlers back that :meth:`install` replaced."""
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()
-
-    def _handle(self, signum: int, _frame: Any) -> None:
-        self.signal = signum
-
-    def __bool__(self) -> bool:
-        return self.signal is not None
-
+# -- the process ------------------------------------------------------------------------------
 
 class _OptionParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # exit 2 with one line, from main
@@ -545,20 +484,6 @@ def program_options(own: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("--executor", choices=EXECUTORS, default=DEFAULT_EXECUTOR,
                         help=f"the executor that spins the node (default {DEFAULT_EXECUTOR})")
     return parser.parse_args(list(own))
-
-
-def spin_until_stopped(node: Node, stop: StopFlag, executor_kind: str = DEFAULT_EXECUTOR
-                       ) -> None:
-    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set (or the
-    node's context is shut down)."""
-    executor = make_executor(executor_kind, node.context)
-    executor.add_node(node)
-    try:
-        while not stop and node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        executor.remove_node(node)
-        executor.shutdown()
 
 
 def start(args: Sequence[str]) -> tuple[MonitorNode, argparse.Namespace]:

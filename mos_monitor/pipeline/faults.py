@@ -1,0 +1,55 @@
+"""Every kind of bad input the Monitor counts, with the text the diagnostics show for it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Every fault the monitor counts, with the text the diagnostics show for it.
+FAULTS: dict[str, str] = {
+    "com_nonfinite": "CoM message with NaN or inf fields",
+    "com_stamp_backwards": "CoM stamp older than the previous one",
+    "com_stamp_duplicate": "CoM stamp equal to the previous one",
+    "com_stamp_ahead": "CoM stamp far ahead of the CoM stream's time line (a wild stamp)",
+    "com_frame": "CoM frame_id is not lab_frame",
+    "com_velocity_warmup": "CoM velocity not yet estimated (point input needs two samples)",
+    "platform_missing": "no platform sample received yet",
+    "platform_stale": "nearest platform sample further than platform.timeout",
+    "platform_extrapolated": "computed with the platform extrapolated from its nearest sample: "
+                             "none on the other side of the CoM stamp within platform.max_wait",
+    "platform_nonfinite": "platform message with NaN or inf fields",
+    "platform_stamp_backwards": "platform stamp not newer than the previous one",
+    "platform_stamp_ahead": "platform stamp far ahead of the platform stream's time line "
+                            "(a wild stamp)",
+    "platform_frame": "platform frame_id is not lab_frame",
+    "com_implausible": "CoM position or velocity beyond limits.* (a corrupted value?)",
+    "platform_implausible": "platform position or velocity beyond limits.* (a corrupted value?)",
+    "com_malformed": "com message that cannot be decoded",
+    "platform_malformed": "platform message that cannot be decoded",
+    "trial_start_malformed": "trial_start message that cannot be decoded",
+    "bos_markers_malformed": "bos_markers message that cannot be decoded",
+    "input_wrong_type": "a publisher of another message type on an input topic: its messages "
+                        "never arrive",
+    "input_qos_incompatible": "a publisher whose QoS cannot reach this subscription (e.g. best "
+                              "effort to a reliable one): its messages never arrive",
+    "platform_moved_without_trial": "the platform moved while no trial was running: a lost "
+                                    "trial_start? (trigger.motion_check)",
+    "trigger_unknown_profile": "trial_start names an unknown profile; margins suppressed until "
+                               "the next valid trigger",
+    "onset_undetectable": "trial_start names a profile whose movement never reaches "
+                          "onset.velocity_threshold; trigger ignored",
+    "trigger_implausible": "trial_start stamp too far from the input stamps "
+                           "(trigger.max_offset): trigger refused",
+    "trial_suppressed": "CoM sample during a trial whose profile is unknown",
+    "bos_markers_invalid": "bos_markers message unusable (frame, NaN, or not spanning an axis)",
+}
+
+
+
+@dataclass
+class Fault:
+    """Count and last occurrence of one kind of bad input."""
+
+    count: int = 0
+    last_stamp_ns: int = 0
+    last_detail: str = ""
+    since_report: int = 0

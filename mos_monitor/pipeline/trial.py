@@ -1,0 +1,138 @@
+"""A trial as the Monitor keeps it, and what one computed CoM sample gives."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+from ..model import MODELS, ModelMargins
+from ..model.perturbation import PerturbationProfile
+
+class Debounce:
+    """A flag that follows ``value`` only after ``n`` consecutive samples agree."""
+
+    __slots__ = ("n", "state", "run")
+
+    def __init__(self, n: int) -> None:
+        self.n, self.state, self.run = n, False, 0
+
+    def update(self, value: bool) -> bool:
+        if value == self.state:
+            self.run = 0
+        else:
+            self.run += 1
+            if self.run >= self.n:
+                self.state, self.run = value, 0
+        return self.state
+
+
+@dataclass(eq=False)
+class TrialState:
+    """One trial: its profile, time zero, step flags and running minimum per model.
+
+    A new one starts at every trigger (or detected onset) and at a reset; the state before the
+    first trigger is a trial too, with no start (static BoS). Compared by identity.
+    """
+
+    profile: Optional[PerturbationProfile] = None
+    start_ns: Optional[int] = None
+    suppressed: bool = False
+    #: per model: (ξmin, stamp_ns) of the lowest margin seen in this trial
+    minimum: list = field(default_factory=lambda: [(math.inf, 0)] * len(MODELS))
+    first_step_ns: Optional[int] = None
+    #: computed CoM samples of this trial (with a start)
+    samples: int = 0
+    #: CoM samples of this trial that could not be computed
+    rejected: int = 0
+    #: the debounced step flag of each model (a flag never carries over into the next trial)
+    debounce: list = field(default_factory=list)
+    #: 0 for the monitor's first trial state, then 1, 2, ... in the order they began
+    number: int = 0
+
+
+@dataclass(slots=True)
+class MonitorSample:
+    """What one CoM sample gives.
+
+    Attributes:
+        stamp_ns: the CoM sample's stamp, ns.
+        t_trial: time since the trial start, s, or None before the first trigger (static BoS).
+        position: CoM position relative to the platform on each enabled axis, m.
+        velocity: CoM velocity relative to the platform on each enabled axis, m/s.
+        margins: one :class:`ModelMargins` per model, in :data:`MODELS` order.
+        step: the debounced step-predicted flag per model, in :data:`MODELS` order.
+        primary: index of the primary model.
+        trial: the trial the sample belongs to (the one in force when it arrived).
+    """
+
+    stamp_ns: int
+    t_trial: Optional[float]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    margins: tuple[ModelMargins, ...]
+    step: tuple[bool, ...]
+    primary: int
+    trial: TrialState
+
+    @property
+    def primary_margins(self) -> ModelMargins:
+        return self.margins[self.primary]
+
+    @property
+    def step_predicted(self) -> bool:
+        """The primary model's debounced flag."""
+        return self.step[self.primary]
+
+
+@dataclass
+class OnsetWatch:
+    """Waiting for the platform to move (``onset.source: platform``).
+
+    Attributes:
+        profile: the profile whose first movement is awaited.
+        offset_s: trial time at which its planned speed reaches the threshold, s.
+        axes: (lab index, sign) of the axes the profile moves.
+        ready: the platform has been seen at rest since watching began (a platform still
+            moving at the end of the previous trial does not start the next one).
+    """
+
+    profile: PerturbationProfile
+    offset_s: float
+    axes: list
+    ready: bool = False
+
+
+class LostTriggerCheck:
+    """Trigger mode: platform movement while no trial is running means a lost trigger.
+
+    Reported once per movement: until the speed falls below half the threshold.
+
+    Args:
+        threshold: platform speed that counts as movement, m/s (``trigger.motion_check``).
+        axes: (lab index, sign) of the enabled axes.
+    """
+
+    def __init__(self, threshold: float, axes: list) -> None:
+        self.threshold, self.axes = threshold, axes
+        self.moving = False
+
+    def check(self, stamp_ns: int, vel: tuple, trial: TrialState) -> str:
+        """The fault detail if this platform sample starts an unexplained movement, else ''."""
+        speed = math.sqrt(sum(vel[i] * vel[i] for i, _ in self.axes))
+        if self.moving:
+            if speed < 0.5 * self.threshold:
+                self.moving = False
+            return ""
+        if speed <= self.threshold:
+            return ""
+        if trial.start_ns is not None and trial.profile is not None:
+            end = trial.profile.end
+            if end is None or stamp_ns <= trial.start_ns + int(round((end + 2.0) * 1e9)):
+                return ""               # the trial's own perturbation (or its settling)
+        self.moving = True
+        what = ("no trigger received yet" if trial.start_ns is None else
+                "no profile armed for the trial" if trial.profile is None else
+                f"{(stamp_ns - trial.start_ns) * 1e-9:.1f} s after the trial's trigger")
+        return (f"platform at {speed:.3f} m/s, {what}: a lost trial_start? the margins use the "
+                "static BoS until the next trigger")

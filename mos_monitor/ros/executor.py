@@ -1,0 +1,70 @@
+"""How the node is spun: a single-threaded executor, stopped by SIGINT or SIGTERM.
+
+Never rclpy's MultiThreadedExecutor: in rclpy 7.1.6 it drops most messages and spins at 100 %
+CPU (docs/performance.md). ``EventsExecutor.spin()`` ignores SIGINT/SIGTERM, so the node is
+spun with ``spin_once(timeout_sec=0.1)`` until a :class:`StopFlag` is set: Ctrl-C and SIGTERM
+stop it within about 0.1 s.
+"""
+
+from __future__ import annotations
+
+import signal
+from typing import Any, Optional
+
+from rclpy.context import Context
+from rclpy.node import Node
+
+#: Executors the node can run on (both single-threaded).
+EXECUTORS = ("single", "events")
+DEFAULT_EXECUTOR = "events"
+
+
+def make_executor(kind: str = DEFAULT_EXECUTOR, context: Optional[Context] = None):
+    """A single-threaded executor: ``single`` (rclpy's SingleThreadedExecutor) or ``events``
+    (rclpy.experimental.EventsExecutor)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind == "single":
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"unknown executor {kind!r}; expected one of {EXECUTORS}")
+
+
+class StopFlag:
+    """SIGINT/SIGTERM handlers that only set a flag; the spin loop checks it every 0.1 s."""
+
+    def __init__(self) -> None:
+        self.signal: Optional[int] = None
+        self._previous = {}
+
+    def install(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def restore(self) -> None:
+        """Put the handlers back that :meth:`install` replaced."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, _frame: Any) -> None:
+        self.signal = signum
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+
+def spin_until_stopped(node: Node, stop: StopFlag, executor_kind: str = DEFAULT_EXECUTOR
+                       ) -> None:
+    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set (or the
+    node's context is shut down)."""
+    executor = make_executor(executor_kind, node.context)
+    executor.add_node(node)
+    try:
+        while not stop and node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
