@@ -1,82 +1,52 @@
-"""Read the messages of a rosbag2 bag as raw CDR bytes — fast when it is healthy, salvaging
-what can be salvaged when it is not.
+"""Open a rosbag2 bag and read its messages as raw CDR bytes: rosbags for every healthy file,
+:mod:`mos_monitor.salvage` for an MCAP that is cut off or damaged.
 
 One API for every consumer (the replay tool, the real-time ``play`` tool)::
 
-    from mos_monitor.bagread import open_bag, BagError
-
-    bag = open_bag("bags/small_backward")          # a bag directory or a bare .mcap
-    print(bag.topics)                              # {"/com": TopicInfo(...), ...}
-    for topic, msgtype, log_time_ns, raw in bag.messages({"/com", "/platform"}):
-        ...                                        # raw: CDR bytes (encapsulation header first)
-    print(bag.report.summary())                    # what was read, what was lost, where it stopped
-    bag.close()
-
-Message order:
-
-* **healthy** (the MCAP has its summary section: chunk indexes and channels): ascending log
-  time over the whole bag; messages with equal log time keep their file order. Chunks are read
-  one at a time (a chunk is usually ≤ 1 MiB); where chunks overlap in time, only the
-  overlapping ones are held at once (lazy k-way merge).
-* **salvage** (no usable summary: a recording cut by a crash, an unindexed or damaged file):
-  the records are read front to back; messages come chunk by chunk in file order, and within a
-  chunk in log-time order. Reading stops at the first record that is incomplete (truncation)
-  or whose framing is broken; a chunk that fails to decompress, fails its CRC or holds a broken
-  record is reported and skipped (its intact leading messages are kept), and reading goes on
-  with the next record.
-
-What was recovered is in :attr:`Bag.report` (a :class:`ReadReport`): messages per topic, the
-first and last log time, chunks lost and why, the byte offset where reading stopped and the
-last good log time. In salvage mode :func:`open_bag` surveys the file once first (decompressing
-chunks, not keeping them), so ``bag.topics`` and the expected counts are known before the
-messages are iterated; a healthy bag is not surveyed (the summary has everything).
-
-Readers: MCAP is parsed here directly (``struct.unpack_from`` over each decompressed chunk;
-~1 µs per message, faster than rosbags' raw iteration), with zstd (``zstandard``) and lz4
-(``lz4.frame``) chunk compression. A SQLite3 rosbag2 bag (``.db3``) is read with rosbags'
-``Reader`` (no salvage). The input files are only ever opened for reading.
-
-Errors: :class:`BagError` (nothing usable: missing path, empty file, not an MCAP/rosbag2 bag,
-no readable data at all), always with a message naming the file and what is wrong.
+    with open_bag("bags/small_backward") as bag:   # a bag directory, a .mcap or a .db3 file
+        bag.topics                                 # {"/com": TopicInfo(...), ...}
+        for topic, msgtype, log_time_ns, raw in bag.messages({"/com", "/platform"}):
+            ...                                    # raw: CDR bytes (encapsulation header first)
+        print(bag.report.summary())                # what was read, lost, and where it stopped
 """
 
 from __future__ import annotations
 
-import collections
 import heapq
+import itertools
 import operator
 import os
 import re
-import struct
-import zlib
+import shutil
+import sys
+import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Collection, Iterable, Iterator, Optional, Sequence
+from pathlib import Path, PurePath
+from typing import Iterable, Iterator, Optional, Protocol, Sequence
 
 import yaml
+from rosbags.rosbag2 import Reader
+
+from . import salvage
+from .salvage import ChunkLoss
+
+if sys.version_info >= (3, 14):  # pragma: no cover
+    from compression import zstd
+else:
+    from backports import zstd  # rosbags' own zstd dependency
 
 __all__ = [
     "Bag", "BagError", "ChunkLoss", "ReadReport", "TopicInfo", "discover_bags", "open_bag",
 ]
 
-MAGIC = b"\x89MCAP0\r\n"
-
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 0x07, 0x08, 0x0B, 0x0F
-
-_REC = struct.Struct("<BQ")                 # opcode, record length
-_MSG = struct.Struct("<BQHIQQ")             # opcode, length, channel, sequence, log, publish
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
-_CHUNK_HEAD = struct.Struct("<QQQI")        # start, end, uncompressed size, crc
-_FOOTER = struct.Struct("<BQQQI")           # opcode, length, summary start, offset start, crc
-
 Message = tuple[str, str, int, bytes]       # topic, msgtype, log_time_ns, raw CDR
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"            # a CDR payload starts with 0x00, never with this
+_STORAGE_SUFFIXES = (".mcap", ".db3")
+_SPLIT = re.compile(r"^(?P<stem>.*)_(?P<index>\d+)\.(mcap|db3)(\.zstd)?$")
 
 
 class BagError(Exception):
-    """The input cannot be read at all; the message says which file and why."""
+    """The input cannot be read at all; the message says which file, why, and what to do."""
 
 
 @dataclass
@@ -85,10 +55,10 @@ class TopicInfo:
 
     Attributes:
         name: topic name.
-        msgtype: ROS type, e.g. ``nav_msgs/msg/Odometry`` (the MCAP schema name).
+        msgtype: ROS type, e.g. ``nav_msgs/msg/Odometry``.
         encoding: message encoding (``cdr`` for rosbag2).
-        count: messages the bag holds for it (from the summary, or counted by the survey);
-            None if unknown.
+        count: messages the bag holds for it (from its index, or counted by the salvage
+            survey); None if unknown.
     """
 
     name: str
@@ -98,43 +68,26 @@ class TopicInfo:
 
 
 @dataclass
-class ChunkLoss:
-    """A chunk (or part of one) that could not be read."""
-
-    file: str
-    offset: int
-    reason: str
-    start_ns: Optional[int] = None
-    end_ns: Optional[int] = None
-    kept: int = 0
-
-    def describe(self) -> str:
-        span = ""
-        if self.start_ns is not None and self.end_ns is not None:
-            span = f", log time {self.start_ns} .. {self.end_ns} ns"
-        kept = f"; {self.kept} messages before the damage kept" if self.kept else ""
-        return f"{self.file}: chunk at byte {self.offset}{span}: {self.reason}{kept}"
-
-
-@dataclass
 class ReadReport:
-    """What reading a bag gave. Filled while :meth:`Bag.messages` runs (and, in salvage mode,
-    by the survey in :func:`open_bag`).
+    """What reading a bag gave, filled by :func:`open_bag` and while :meth:`Bag.messages` runs.
 
     Attributes:
         path: the bag.
-        mode: ``indexed`` (healthy, summary used), ``scan`` (read front to back: salvage or an
-            unindexed file) or ``sqlite3``.
+        mode: ``indexed`` (every file read by rosbags through its index), ``scan`` (some file
+            read front to back: salvage, or a file rosbags cannot read) or ``sqlite3``.
         messages: messages yielded per topic (all topics the iteration selected).
-        expected: messages the bag holds per topic according to its summary (indexed) or the
-            survey (scan); compare with ``messages`` to see what was lost.
+        expected: messages the bag holds per topic according to its index, the salvage survey,
+            or its ``metadata.yaml`` if that lists more; compare with ``messages``.
         first_ns, last_ns: first and last log time yielded.
         stopped_at: (file, byte offset) where reading of a file stopped early, or None.
         stop_reason: why it stopped there.
-        file_sizes: size of each file in bytes.
+        file_sizes: size in bytes of each file read front to back.
         losses: chunks that could not be read.
-        problems: every other irregularity, as text.
-        complete: True when nothing was lost: every file read to its end, no chunk lost.
+        problems: every other irregularity that may have cost messages, as text.
+        notes: irregularities that cost nothing (e.g. a damaged summary section whose data
+            section was read in full), as text.
+        complete: True when nothing was lost: every file read to its end, no chunk lost, no
+            problem.
     """
 
     path: str
@@ -148,20 +101,20 @@ class ReadReport:
     file_sizes: dict[str, int] = field(default_factory=dict)
     losses: list[ChunkLoss] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
         return self.stopped_at is None and not self.losses and not self.problems
 
     def summary(self) -> str:
-        """A few lines for a person: counts, span, losses, where it stopped."""
-        lines = []
+        """A few lines for a person: counts, span, losses, where it stopped, notes."""
         total = sum(self.messages.values())
         span = ""
         if self.first_ns is not None and self.last_ns is not None:
             span = (f", log time {self.first_ns} .. {self.last_ns} ns "
                     f"({(self.last_ns - self.first_ns) * 1e-9:.3f} s)")
-        lines.append(f"read {total} messages ({self.mode}){span}")
+        lines = [f"read {total} messages ({self.mode}){span}"]
         for topic in sorted(self.messages):
             exp = self.expected.get(topic)
             of = f" of {exp}" if exp is not None and exp != self.messages[topic] else ""
@@ -172,584 +125,273 @@ class ReadReport:
             of = f" of {size}" if size is not None else ""
             last = f"; last good log time {self.last_ns} ns" if self.last_ns is not None else ""
             lines.append(f"  stopped at byte {offset}{of} of {name}: {self.stop_reason}{last}")
-        for loss in self.losses:
-            lines.append("  lost " + loss.describe())
-        for problem in self.problems:
-            lines.append("  " + problem)
+        lines.extend("  lost " + loss.describe() for loss in self.losses)
+        lines.extend("  " + text for text in self.problems + self.notes)
         return "\n".join(lines)
 
-
-# -- decompression --------------------------------------------------------------------------------
-
-def _zstd_decompress():
-    try:
-        import zstandard
-        dctx = zstandard.ZstdDecompressor()
-        return lambda data, size: dctx.decompress(data, max_output_size=size)
-    except ImportError:  # pragma: no cover - rosbags brings one of these
-        try:
-            from compression import zstd  # type: ignore[import-not-found]
-        except ImportError:
-            from backports import zstd  # type: ignore[import-not-found,no-redef]
-        return lambda data, size: zstd.decompress(data)
+    def add_survey(self, found: salvage.Survey, size: int) -> None:
+        """Take in what a salvage survey of one file found."""
+        self.file_sizes[found.file] = size
+        self.losses.extend(found.losses)
+        self.problems.extend(found.problems)
+        if found.stopped_at is not None:
+            if self.stopped_at is None:
+                self.stopped_at, self.stop_reason = (found.file, found.stopped_at), found.stop_reason
+            else:
+                self.problems.append(f"{found.file}: reading stopped at byte {found.stopped_at}: "
+                                     f"{found.stop_reason}")
 
 
-def _lz4_decompress():
-    import lz4.frame
-    return lambda data, size: lz4.frame.decompress(data)
+# -- the storage files of a bag -------------------------------------------------------------------
 
+class _Source(Protocol):
+    """One storage file of a bag, opened for reading."""
 
-_DECOMPRESSORS = {}
+    mode: str
+    channels: list[tuple[str, str, str, int]]      # topic, msgtype, encoding, message count
+    span: Optional[tuple[int, int]]                # first and last log time, if any message
 
-
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == "":
-        return data
-    fn = _DECOMPRESSORS.get(compression)
-    if fn is None:
-        if compression == "zstd":
-            fn = _zstd_decompress()
-        elif compression == "lz4":
-            fn = _lz4_decompress()
-        else:
-            raise ValueError(f"unsupported chunk compression {compression!r}")
-        _DECOMPRESSORS[compression] = fn
-    return fn(data, size)
-
-
-# -- MCAP parsing helpers -------------------------------------------------------------------------
-
-class _Corrupt(ValueError):
-    """A record that does not parse."""
-
-
-def _string(buf, pos: int) -> tuple[str, int]:
-    (n,) = _U32.unpack_from(buf, pos)
-    end = pos + 4 + n
-    if end > len(buf):
-        raise _Corrupt("string runs past its record")
-    return bytes(buf[pos + 4:end]).decode("utf-8"), end
-
-
-def _parse_schema(buf) -> tuple[int, str]:
-    (sid,) = _U16.unpack_from(buf, 0)
-    name, _ = _string(buf, 2)
-    return sid, name
-
-
-def _parse_channel(buf) -> tuple[int, int, str, str]:
-    cid, sid = struct.unpack_from("<HH", buf, 0)
-    topic, pos = _string(buf, 4)
-    encoding, _ = _string(buf, pos)
-    return cid, sid, topic, encoding
-
-
-@dataclass
-class _ChunkRef:
-    offset: int
-    length: int
-    start: int
-    end: int
-
-
-@dataclass
-class _McapSummary:
-    schemas: dict[int, str]
-    channels: dict[int, tuple[int, str, str]]
-    chunks: list[_ChunkRef]
-    counts: Optional[dict[int, int]]
-
-
-class _McapFile:
-    """One MCAP file, opened for reading only."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.name = str(path)
-        try:
-            self.f = open(path, "rb")
-        except OSError as exc:
-            raise BagError(f"{path}: cannot open: {exc.strerror}") from None
-        self.size = os.fstat(self.f.fileno()).st_size
-        if self.size == 0:
-            self.close()
-            raise BagError(f"{path}: the file is empty (0 bytes); nothing to read")
-        head = self.f.read(8)
-        if head != MAGIC:
-            self.close()
-            raise BagError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
-        rec = self.f.read(9)
-        if len(rec) < 9 or rec[0] != OP_HEADER:
-            self.close()
-            raise BagError(f"{path}: MCAP magic but no header record; nothing to read")
-        (length,) = _U64.unpack_from(rec, 1)
-        if 17 + length > self.size:
-            self.close()
-            raise BagError(f"{path}: the MCAP header record is cut off; nothing to read")
-        header = self.f.read(length)
-        try:
-            self.profile, _ = _string(header, 0)
-        except (struct.error, _Corrupt, UnicodeDecodeError):
-            self.profile = ""
-        self.data_start = 17 + length
+    def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
+        """The file's messages on the wanted topics (all if None), ascending in log time; counts
+        them per topic in ``report.messages`` and widens the report's log-time span."""
 
     def close(self) -> None:
-        f, self.f = getattr(self, "f", None), None
-        if f is not None:
-            f.close()
+        """Release the file."""
 
-    def read_at(self, offset: int, size: int) -> bytes:
-        self.f.seek(offset)
-        return self.f.read(size)
 
-    def summary(self) -> tuple[Optional[_McapSummary], str]:
-        """The summary section, or (None, why not)."""
-        if self.size < self.data_start + 37:
-            return None, "the file is too short to hold a footer"
-        tail = self.read_at(self.size - 37, 37)
-        if tail[-8:] != MAGIC:
-            return None, "no MCAP end magic (the file is cut off or was never closed)"
-        op, length, summary_start, _, _ = _FOOTER.unpack_from(tail, 0)
-        if op != OP_FOOTER or length != 20:
-            return None, "the footer record is damaged"
-        footer_start = self.size - 37
-        if summary_start == 0:
-            return None, "the file has no summary section (unindexed)"
-        if not self.data_start <= summary_start <= footer_start:
-            return None, "the footer points outside the file"
-        buf = self.read_at(summary_start, footer_start - summary_start)
-        schemas: dict[int, str] = {}
-        channels: dict[int, tuple[int, str, str]] = {}
-        chunks: list[_ChunkRef] = []
-        counts: Optional[dict[int, int]] = None
-        pos = 0
+class _RosbagsFile:
+    """A storage file that rosbags reads: a ``.db3``, or an MCAP whose summary passed
+    :func:`salvage.check`. Should rosbags still fail on a chunk the check cannot see (a bad
+    CRC), the rest of the file is read by salvage from where rosbags stopped."""
+
+    def __init__(self, path: Path, name: str, verdict: Optional[salvage.Verdict]) -> None:
+        self.path, self.name = path, name
+        self.mode = "sqlite3" if verdict is None else "indexed"
+        self.reader = Reader(path)
+        self.reader.open()
         try:
-            while pos < len(buf):
-                op, length = _REC.unpack_from(buf, pos)
-                body = memoryview(buf)[pos + 9:pos + 9 + length]
-                if len(body) != length:
-                    raise _Corrupt("summary record runs past the footer")
-                if op == OP_SCHEMA:
-                    sid, name = _parse_schema(body)
-                    schemas[sid] = name
-                elif op == OP_CHANNEL:
-                    cid, sid, topic, enc = _parse_channel(body)
-                    channels[cid] = (sid, topic, enc)
-                elif op == OP_CHUNK_INDEX:
-                    start, end, offset, clen = struct.unpack_from("<QQQQ", body, 0)
-                    chunks.append(_ChunkRef(offset, clen, start, end))
-                elif op == OP_STATISTICS:
-                    (n,) = _U32.unpack_from(body, 42)
-                    counts = {}
-                    for k in range(n // 10):
-                        cid, count = struct.unpack_from("<HQ", body, 46 + 10 * k)
-                        counts[cid] = count
-                pos += 9 + length
-        except (struct.error, _Corrupt, UnicodeDecodeError) as exc:
-            return None, f"the summary section is damaged ({exc})"
-        for ref in chunks:
-            if not self.data_start <= ref.offset or ref.offset + ref.length > summary_start:
-                return None, "a chunk index points outside the data section"
-        if not chunks and (counts is None or sum(counts.values()) > 0):
-            return None, "the summary has no chunk index"
-        return _McapSummary(schemas, channels, chunks, counts), ""
+            conns = self.reader.connections
+            if verdict is not None:
+                _agree(conns, verdict)
+            self.channels = [(c.topic, c.msgtype, c.ext.serialization_format, c.msgcount)
+                             for c in conns]
+            self.span = ((self.reader.start_time, self.reader.end_time - 1)
+                         if self.reader.message_count else None)
+        except BaseException:
+            self.reader.close()
+            raise
 
-
-def _overlapping(chunks: list) -> bool:
-    """True if some chunk (sorted by start time) starts before an earlier one ends."""
-    latest = -1
-    for ref in chunks:
-        if ref.start < latest:
-            return True
-        latest = max(latest, ref.end)
-    return False
-
-
-class _ChunkReader:
-    """Messages of one chunk record (a bytes object holding the whole record)."""
-
-    @staticmethod
-    def parse(record: bytes, file: str, offset: int, wanted: Optional[Collection[int]],
-              on_channel=None) -> tuple[list, Optional[ChunkLoss], int]:
-        """→ (sorted [(log_time, order, channel, data)], loss or None, messages in chunk).
-
-        ``wanted``: channel ids to keep (None: all). ``on_channel(cid, sid, topic, enc)`` and
-        schema records inside the chunk are reported through ``on_channel`` (scan mode).
-        """
+    def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
+        conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+        if not conns:
+            return
+        counts = report.messages
+        first, last, tied = None, -1, 0
         try:
-            op, length = _REC.unpack_from(record, 0)
-            if op != OP_CHUNK:
-                raise _Corrupt(f"expected a chunk record, found opcode {op:#04x}")
-            start, end, usize, crc = _CHUNK_HEAD.unpack_from(record, 9)
-            compression, pos = _string(record, 37)
-            (csize,) = _U64.unpack_from(record, pos)
-            pos += 8
-            data = record[pos:pos + csize]
-            if len(data) != csize or pos + csize > 9 + length:
-                raise _Corrupt("chunk data runs past its record")
-        except (struct.error, _Corrupt, UnicodeDecodeError) as exc:
-            return [], ChunkLoss(file, offset, f"chunk header damaged ({exc})"), 0
+            for conn, log_time, raw in self.reader.messages(connections=conns):
+                counts[conn.topic] += 1
+                if log_time != last:             # rosbags yields in ascending log time
+                    if first is None:
+                        first = log_time
+                    last, tied = log_time, 0
+                tied += 1
+                yield conn.topic, conn.msgtype, log_time, raw
+        except Exception as exc:  # rosbags stops at a chunk it cannot decode
+            _saw(report, first, last)
+            first = None
+            if self.mode == "sqlite3":
+                report.problems.append(f"{self.name}: reading stopped after log time {last} ns "
+                                       f"({type(exc).__name__}: {exc})")
+                return
+            report.notes.append(f"{self.name}: rosbags stopped after log time {last} ns "
+                                f"({exc}); the rest was read front to back")
+            found = salvage.survey(self.path, self.name)
+            report.add_survey(found, os.path.getsize(self.path))
+            yield from _salvaged(self.path, found, wanted, report, after=(last, tied))
+        finally:
+            _saw(report, first, last)
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def _agree(conns: list, verdict: salvage.Verdict) -> None:
+    """Raise ValueError unless rosbags' connections are the checked summary's channels."""
+    by_id = {c.id: c for c in conns}
+    for cid, channel in verdict.channels.items():
+        conn, count = by_id.get(cid), verdict.counts.get(cid, 0)
+        if conn is None:
+            if count:
+                raise ValueError(f"rosbags does not list channel {cid} ({channel.topic})")
+        elif (conn.topic, conn.msgcount) != (channel.topic, count) or (
+                channel.msgtype and conn.msgtype != channel.msgtype):
+            raise ValueError(f"rosbags reads channel {cid} as {conn.topic} ({conn.msgtype}, "
+                             f"{conn.msgcount} messages), the summary says {channel.topic} "
+                             f"({channel.msgtype}, {count} messages)")
+
+
+def _salvaged(path: Path, found: salvage.Survey, wanted: Optional[set[str]], report: ReadReport,
+              after: Optional[tuple[int, int]] = None) -> Iterator[Message]:
+    names = {cid: (ch.topic, ch.msgtype) for cid, ch in found.channels.items()
+             if wanted is None or ch.topic in wanted}
+    counts = report.messages
+    first = last = None
+    try:
+        for log_time, cid, data in salvage.read(path, found, set(names), after):
+            topic, msgtype = names[cid]
+            counts[topic] += 1
+            if first is None:
+                first = last = log_time
+            first, last = min(first, log_time), max(last, log_time)
+            yield topic, msgtype, log_time, data
+    finally:
+        _saw(report, first, last)
+
+
+def _saw(report: ReadReport, first: Optional[int], last: Optional[int]) -> None:
+    """Widen the report's log-time span by [first, last] (nothing if first is None)."""
+    if first is not None and last is not None:
+        report.first_ns = first if report.first_ns is None else min(report.first_ns, first)
+        report.last_ns = last if report.last_ns is None else max(report.last_ns, last)
+
+
+class _SalvagedFile:
+    """An MCAP read front to back by :mod:`mos_monitor.salvage`: cut off, damaged, or outside
+    what rosbags reads (no index, messages outside chunks)."""
+
+    mode = "scan"
+
+    def __init__(self, path: Path, name: str, why: str, damaged: bool,
+                 report: ReadReport) -> None:
+        self.path = path
         try:
-            raw = _decompress(compression, data, usize)
-        except Exception as exc:  # any decompressor error means the chunk is damaged
-            return [], ChunkLoss(file, offset, f"cannot decompress ({type(exc).__name__}: {exc})",
-                                 start, end), 0
-        if len(raw) != usize:
-            return [], ChunkLoss(file, offset, f"decompressed to {len(raw)} bytes, expected "
-                                 f"{usize}", start, end), 0
-        if crc and zlib.crc32(raw) != crc:
-            return [], ChunkLoss(file, offset, "CRC mismatch (the chunk's bytes are damaged)",
-                                 start, end), 0
-        out = []
-        append = out.append
-        unpack = _MSG.unpack_from
-        pos, n = 0, len(raw)
-        count = 0
-        last = -1
-        ordered = True
-        loss = None
+            self.found = salvage.survey(path, name)
+        except salvage.Unreadable as exc:
+            raise BagError(f"{name}: {exc}") from None
+        found = self.found
+        report.add_survey(found, os.path.getsize(path))
+        whole = found.stopped_at is None and not found.losses and not found.problems
+        if damaged:
+            (report.notes if whole else report.problems).append(
+                f"{name}: {why}; read its data section front to back"
+                + ("; nothing was lost" if whole else ""))
+        else:
+            report.notes.append(f"{name}: read front to back: {why}")
+        self.channels = [(ch.topic, ch.msgtype, ch.encoding, found.counts.get(cid, 0))
+                         for cid, ch in found.channels.items()]
+        self.span = found.span
+
+    def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
+        return _salvaged(self.path, self.found, wanted, report)
+
+    def close(self) -> None:
+        pass
+
+
+def _open_file(path: Path, name: str, report: ReadReport) -> _Source:
+    """Open one storage file with the reader that can read it."""
+    if path.suffix == ".db3":
         try:
-            while pos < n:
-                if raw[pos] == OP_MESSAGE:
-                    _, length, cid, _, log_time, _ = unpack(raw, pos)
-                    stop = pos + 9 + length
-                    if length < 22 or stop > n:
-                        raise _Corrupt(f"message record at chunk byte {pos} has a bad length")
-                    count += 1
-                    if wanted is None or cid in wanted:
-                        if log_time < last:
-                            ordered = False
-                        last = log_time
-                        append((log_time, count, cid, raw[pos + 31:stop]))
-                    pos = stop
-                    continue
-                op, length = _REC.unpack_from(raw, pos)
-                stop = pos + 9 + length
-                if op == 0 or stop > n:
-                    raise _Corrupt(f"record at chunk byte {pos} (opcode {op:#04x}) is damaged")
-                if on_channel is not None and op in (OP_SCHEMA, OP_CHANNEL):
-                    body = raw[pos + 9:stop]
-                    if op == OP_SCHEMA:
-                        on_channel("schema", *_parse_schema(body))
-                    else:
-                        on_channel("channel", *_parse_channel(body))
-                pos = stop
-        except (struct.error, _Corrupt, UnicodeDecodeError) as exc:
-            loss = ChunkLoss(file, offset, f"damaged record inside the chunk ({exc})", start,
-                             end, kept=len(out))
-        if not ordered:
-            out.sort()
-        return out, loss, count
+            return _RosbagsFile(path, name, None)
+        except Exception as exc:
+            raise BagError(f"{name}: cannot read this SQLite3 file ({exc}); a damaged SQLite3 "
+                           "bag cannot be salvaged here (try sqlite3's .recover)") from None
+    try:
+        verdict = salvage.check(path)
+    except salvage.Unreadable as exc:
+        raise BagError(f"{name}: {exc}") from None
+    if verdict.trusted:
+        if verdict.reason:
+            report.problems.append(f"{name}: {verdict.reason}")
+        try:
+            return _RosbagsFile(path, name, verdict)
+        except Exception as exc:  # rosbags refuses the file or reads it differently
+            return _SalvagedFile(path, name, f"rosbags cannot read it ({exc})", False, report)
+    return _SalvagedFile(path, name, verdict.reason, verdict.damaged, report)
 
 
 # -- the bag --------------------------------------------------------------------------------------
 
 class Bag:
-    """An opened bag (see :func:`open_bag`). Iterate :meth:`messages`; then read :attr:`report`."""
+    """An opened bag (see :func:`open_bag`): iterate :meth:`messages`, then read :attr:`report`."""
 
-    def __init__(self, path: Path, files: list[Path], storage: str, metadata_topics: dict) -> None:
+    def __init__(self, path: Path) -> None:
         self.path = path
-        self.files = files
-        self.storage = storage
         self.report = ReadReport(str(path))
         self.topics: dict[str, TopicInfo] = {}
-        self._mcaps: list[_McapFile] = []
-        self._summaries: list[Optional[_McapSummary]] = []
-        self._metadata_topics = metadata_topics
-        self._rosbags = None
-        self._survey_state: tuple = ([], None, "")
+        self._sources: list[_Source] = []
+        self._inflate = False        # payloads may be zstd frames (rosbag2 compression mode message)
+        self._tmp: Optional[tempfile.TemporaryDirectory] = None
+        self._opened: tuple = ()
 
-    # -- opening ---------------------------------------------------------------------------
-
-    def _open_mcap(self) -> None:
-        report = self.report
-        modes = set()
-        for path in self.files:
-            if not path.exists():
-                report.problems.append(f"{path}: listed in metadata.yaml but missing")
-                continue
-            mf = _McapFile(path)
-            self._mcaps.append(mf)
-            report.file_sizes[mf.name] = mf.size
-            summary, why = mf.summary()
-            self._summaries.append(summary)
-            if summary is None:
-                modes.add("scan")
-                if "unindexed" not in why:
-                    report.problems.append(f"{mf.name}: {why}; salvaging by reading it front to "
-                                           "back")
+    def _add(self, source: _Source) -> None:
+        self._sources.append(source)
+        for topic, msgtype, encoding, count in source.channels:
+            msgtype = "" if msgtype == "__schemaless__" else msgtype
+            info = self.topics.get(topic)
+            if info is None:
+                self.topics[topic] = TopicInfo(topic, msgtype, encoding, count)
             else:
-                modes.add("indexed")
-        if not self._mcaps:
-            raise BagError(f"{self.path}: none of its files exist")
-        report.mode = "scan" if "scan" in modes else "indexed"
-        for mf, summary in zip(self._mcaps, self._summaries):
-            if summary is not None:
-                for cid, (sid, topic, enc) in summary.channels.items():
-                    self._add_topic(topic, summary.schemas.get(sid, ""), enc,
-                                    (summary.counts or {}).get(cid) if summary.counts is not None
-                                    else None)
-            else:
-                self._survey(mf)
-        if not self.topics:
-            raise BagError(f"{self.path}: no topics could be read (no channel records "
-                           "before the damage)")
-        for info in self.topics.values():
-            if info.count is not None:
-                report.expected[info.name] = info.count
-        if report.mode == "scan":
-            # what the recorder wrote, if its metadata.yaml survived: more than was readable
-            for topic, (_, count) in self._metadata_topics.items():
-                if isinstance(count, int) and count > report.expected.get(topic, 0):
-                    report.expected[topic] = count
-        self._survey_state = (list(report.losses), report.stopped_at, report.stop_reason)
-
-    def _add_topic(self, topic: str, msgtype: str, encoding: str, count: Optional[int]) -> None:
-        info = self.topics.get(topic)
-        if info is None:
-            self.topics[topic] = TopicInfo(topic, msgtype, encoding, count)
-        else:
-            if info.msgtype != msgtype and msgtype:
-                self.report.problems.append(
-                    f"topic {topic} appears with two types: {info.msgtype} and {msgtype}")
-            if count is not None:
+                if msgtype and info.msgtype != msgtype:
+                    self.report.problems.append(
+                        f"topic {topic} appears with two types: {info.msgtype} and {msgtype}")
                 info.count = (info.count or 0) + count
 
-    def _survey(self, mf: _McapFile) -> None:
-        """Scan mode: find channels and count the readable messages of one file."""
-        counts: dict[int, int] = {}
-        channels: dict[int, tuple[int, str, str]] = {}
-        schemas: dict[int, str] = {}
-        for cid, item in self._scan(mf, None, schemas, channels, survey=True):
-            counts[cid] = counts.get(cid, 0) + item
-        for cid, (sid, topic, enc) in channels.items():
-            self._add_topic(topic, schemas.get(sid, ""), enc, counts.get(cid, 0))
-
-    # -- reading -----------------------------------------------------------------------------
-
     def messages(self, topics: Optional[Iterable[str]] = None) -> Iterator[Message]:
-        """Yield ``(topic, msgtype, log_time_ns, raw)`` for the chosen topics (default: all).
-
-        Healthy bags: in log-time order. Salvage: chunk by chunk in file order. The report is
-        reset and filled as the iteration runs.
-        """
+        """Yield ``(topic, msgtype, log_time_ns, raw)`` for the chosen topics (default: all), in
+        ascending log time (equal log times in file order; messages that a file holds outside
+        chunks, in the order it holds them). The report is reset and filled as it runs."""
         wanted = None if topics is None else set(topics)
         report = self.report
+        report.losses, report.problems, report.notes, report.stopped_at, report.stop_reason = (
+            list(self._opened[0]), list(self._opened[1]), list(self._opened[2]),
+            *self._opened[3:])
         report.messages = {t: 0 for t in self.topics if wanted is None or t in wanted}
         report.first_ns = report.last_ns = None
-        # what the survey found stays; losses found while reading indexed files are added
-        report.losses, report.stopped_at, report.stop_reason = self._survey_state
-        report.losses = list(report.losses)
-        if self.storage == "sqlite3":
-            yield from self._sqlite_messages(wanted)
-            return
-        for mf, summary in zip(self._mcaps, self._summaries):
-            if summary is None:
-                yield from self._counted(self._scan_messages(mf, wanted))
-                continue
-            cmap = self._channel_map(summary.channels, summary.schemas, wanted)
-            if not cmap:
-                continue
-            chunks = sorted(summary.chunks, key=lambda c: (c.start, c.offset))
-            if _overlapping(chunks):
-                yield from self._counted(self._merged(mf, chunks, cmap))
-                continue
-            # the common case: chunks in time order, one at a time, counted per chunk
-            ids = set(cmap)
-            counts = report.messages
-            cid_of = operator.itemgetter(2)
-            for ref in chunks:
-                block = self._read_chunk(mf, ref, ids)
-                if not block:
-                    continue
-                for cid, n in collections.Counter(map(cid_of, block)).items():
-                    counts[cmap[cid][0]] += n
-                if report.first_ns is None or block[0][0] < report.first_ns:
-                    report.first_ns = block[0][0]
-                if report.last_ns is None or block[-1][0] > report.last_ns:
-                    report.last_ns = block[-1][0]
-                for log_time, _, cid, data in block:
-                    topic, msgtype = cmap[cid]
-                    yield topic, msgtype, log_time, data
-        if report.mode == "indexed":
-            for topic, n in report.messages.items():
-                exp = report.expected.get(topic)
-                if exp is not None and n < exp and not report.losses:
-                    report.problems.append(
-                        f"{topic}: read {n} messages, the summary lists {exp}")
+        streams = [s.messages(wanted, report) for s in self._sources]
+        if self._inflate:
+            streams = [self._inflated(s) for s in streams]
+        if len(streams) == 1:
+            merged: Iterator[Message] = streams[0]
+        elif _sequential([s.span for s in self._sources]):
+            merged = itertools.chain(*streams)
+        else:
+            merged = heapq.merge(*streams, key=operator.itemgetter(2))
+        yield from merged
+        short = {t: n for t, n in report.messages.items() if n < report.expected.get(t, n)}
+        if short and report.mode == "indexed":
+            # rosbags skipped what it could not parse inside a chunk: find out where
+            for source in self._sources:
+                if isinstance(source, _RosbagsFile) and source.mode == "indexed":
+                    report.losses.extend(salvage.survey(source.path, source.name).losses)
+            report.problems.extend(f"{t}: read {n} messages, the index lists "
+                                   f"{report.expected[t]}" for t, n in sorted(short.items()))
 
-    def _counted(self, source: Iterator[Message]) -> Iterator[Message]:
-        report = self.report
-        counts = report.messages
-        first = report.first_ns
-        last = report.last_ns
+    def _inflated(self, source: Iterator[Message]) -> Iterator[Message]:
+        """Payloads decompressed where they are zstd frames (rosbag2's message compression)."""
+        bad = 0
         try:
-            for item in source:
-                counts[item[0]] += 1
-                t = item[2]
-                if first is None or t < first:
-                    first = t
-                if last is None or t > last:
-                    last = t
-                yield item
+            for topic, msgtype, log_time, raw in source:
+                if raw[:4] == ZSTD_MAGIC:
+                    try:
+                        raw = zstd.decompress(raw)
+                    except zstd.ZstdError:
+                        bad += 1
+                        self.report.messages[topic] -= 1
+                        continue
+                yield topic, msgtype, log_time, raw
         finally:
-            report.first_ns, report.last_ns = first, last
-
-    def _channel_map(self, channels: dict[int, tuple[int, str, str]], schemas: dict[int, str],
-                     wanted: Optional[set]) -> dict[int, tuple[str, str]]:
-        out = {}
-        for cid, (sid, topic, _enc) in channels.items():
-            if wanted is None or topic in wanted:
-                out[cid] = (topic, schemas.get(sid, ""))
-        return out
-
-    def _merged(self, mf: _McapFile, chunks: list, cmap: dict) -> Iterator[Message]:
-        """Chunks that overlap in time: a lazy k-way merge (a chunk is read only when the merge
-        reaches its start time)."""
-        ids = set(cmap)
-
-        def lazy(ref: _ChunkRef):
-            yield (ref.start, ref.offset, -1, 0, b"")      # sentinel: nothing read yet
-            for log_time, order, cid, data in self._read_chunk(mf, ref, ids):
-                yield (log_time, ref.offset, order, cid, data)
-
-        for log_time, _, order, cid, data in heapq.merge(*(lazy(r) for r in chunks)):
-            if order < 0:
-                continue
-            topic, msgtype = cmap[cid]
-            yield topic, msgtype, log_time, data
-
-    def _read_chunk(self, mf: _McapFile, ref: _ChunkRef, ids: set) -> list:
-        record = mf.read_at(ref.offset, ref.length)
-        if len(record) != ref.length:
-            self.report.losses.append(ChunkLoss(mf.name, ref.offset, "chunk cut off", ref.start,
-                                                ref.end))
-            return []
-        out, loss, _ = _ChunkReader.parse(record, mf.name, ref.offset, ids)
-        if loss is not None:
-            if loss.start_ns is None:
-                loss.start_ns, loss.end_ns = ref.start, ref.end
-            self.report.losses.append(loss)
-        return out
-
-    def _scan_messages(self, mf: _McapFile, wanted: Optional[set]) -> Iterator[Message]:
-        schemas: dict[int, str] = {}
-        channels: dict[int, tuple[int, str, str]] = {}
-        for cid, (log_time, data) in self._scan(mf, wanted, schemas, channels, survey=False):
-            sid, topic, _ = channels[cid]
-            yield topic, schemas.get(sid, ""), log_time, data
-
-    def _scan(self, mf: _McapFile, wanted: Optional[set], schemas: dict, channels: dict,
-              survey: bool):
-        """Front-to-back read of one file.
-
-        Yields (channel id, message count) when ``survey`` (one item per chunk/message), else
-        (channel id, (log_time, data)) for the wanted topics. Records stop reasons and losses in
-        the report (only in survey, or when no survey ran, so they are not reported twice).
-        """
-        report = self.report
-        note = survey        # the survey reports losses; the message pass finds the same ones
-        f = mf.f
-        pos = mf.data_start
-        size = mf.size
-        ids: Optional[set] = None
-
-        def on_record(kind, *fields):
-            if kind == "schema":
-                schemas[fields[0]] = fields[1]
-            else:
-                cid, sid, topic, enc = fields
-                channels[cid] = (sid, topic, enc)
-
-        def wanted_ids():
-            return {cid for cid, (_, topic, _) in channels.items()
-                    if wanted is None or topic in wanted}
-
-        stop_reason = ""
-        while True:
-            if pos + 9 > size:
-                if pos < size:
-                    stop_reason = (f"the file ends inside a record header ({size - pos} bytes "
-                                   "left): the recording was cut off")
-                else:
-                    stop_reason = "the file ends without a data-end record: the recording was cut off"
-                break
-            f.seek(pos)
-            head = f.read(9)
-            op, length = _REC.unpack_from(head, 0)
-            if op == 0 or (op > OP_DATA_END and op < 0x80):
-                stop_reason = f"invalid record opcode {op:#04x}: the file is damaged here"
-                break
-            if pos + 9 + length > size:
-                stop_reason = (f"the record at this offset (opcode {op:#04x}, {length} bytes) runs "
-                               f"past the end of the file: the recording was cut off")
-                break
-            if op == OP_DATA_END or op == OP_FOOTER:
-                pos = None
-                break
-            if op == OP_CHUNK:
-                record = head + f.read(length)
-                before = len(channels)
-                parsed, loss, count = _ChunkReader.parse(
-                    record, mf.name, pos, None if survey else (ids or set()), on_record)
-                if len(channels) != before or ids is None:
-                    ids = wanted_ids()
-                    if not survey:
-                        # channels declared inside this very chunk: parse once more with them
-                        parsed, loss, count = _ChunkReader.parse(record, mf.name, pos, ids)
-                if loss is not None and note:
-                    report.losses.append(loss)
-                if survey:
-                    for _, _, cid, _ in parsed:
-                        yield cid, 1
-                else:
-                    for log_time, _, cid, data in parsed:
-                        yield cid, (log_time, data)
-            elif op == OP_MESSAGE:
-                body = f.read(length)
-                try:
-                    cid, _, log_time, _ = struct.unpack_from("<HIQQ", body, 0)
-                except struct.error:
-                    stop_reason = "a message record is too short: the file is damaged here"
-                    break
-                if cid in channels:
-                    if survey:
-                        yield cid, 1
-                    elif ids is not None and cid in ids:
-                        yield cid, (log_time, body[22:])
-                elif note:
-                    report.problems.append(f"{mf.name}: message at byte {pos} on an undeclared "
-                                           f"channel {cid}")
-            elif op in (OP_SCHEMA, OP_CHANNEL):
-                body = f.read(length)
-                try:
-                    on_record("schema" if op == OP_SCHEMA else "channel",
-                              *(_parse_schema(body) if op == OP_SCHEMA else _parse_channel(body)))
-                except (struct.error, _Corrupt, UnicodeDecodeError):
-                    if note:
-                        report.problems.append(f"{mf.name}: damaged schema/channel record at "
-                                               f"byte {pos}")
-                ids = wanted_ids()
-            pos += 9 + length
-        if pos is not None and note and report.stopped_at is None:
-            report.stopped_at = (mf.name, pos)
-            report.stop_reason = stop_reason
-
-    def _sqlite_messages(self, wanted: Optional[set]) -> Iterator[Message]:
-        reader = self._rosbags
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        if not conns:
-            return
-        yield from self._counted(
-            (c.topic, c.msgtype, t, raw) for c, t, raw in reader.messages(connections=conns))
+            if bad:
+                self.report.problems.append(f"{bad} compressed messages could not be "
+                                            "decompressed (skipped)")
 
     def close(self) -> None:
-        for mf in self._mcaps:
-            mf.close()
-        self._mcaps = []
-        if self._rosbags is not None:
-            self._rosbags.close()
-            self._rosbags = None
+        for source in self._sources:
+            source.close()
+        self._sources = []
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
 
     def __enter__(self) -> "Bag":
         return self
@@ -758,35 +400,117 @@ class Bag:
         self.close()
 
 
-# -- finding the files of a bag -----------------------------------------------------------------
+def _sequential(spans: list[Optional[tuple[int, int]]]) -> bool:
+    """True if each file's messages all come at or after the previous files' (no merge needed)."""
+    latest = None
+    for span in spans:
+        if span is None:
+            continue
+        if latest is not None and span[0] < latest:
+            return False
+        latest = span[1] if latest is None else max(latest, span[1])
+    return True
 
-_SPLIT = re.compile(r"^(?P<stem>.*)_(?P<index>\d+)\.mcap$")
 
+# -- opening --------------------------------------------------------------------------------------
 
-def _split_key(path: Path) -> tuple:
+def _split_key(path: Path) -> tuple[str, int]:
+    """(stem, split index) of a storage file: ``trial_3.mcap.zstd`` -> ("trial", 3)."""
     m = _SPLIT.match(path.name)
-    return (m.group("stem"), int(m.group("index"))) if m else (path.stem, -1)
+    if m:
+        return m.group("stem"), int(m.group("index"))
+    name = path.name[:-5] if path.name.endswith(".zstd") else path.name
+    return name.rsplit(".", 1)[0], -1
 
 
-def _read_metadata(path: Path) -> tuple[Optional[str], list[str], dict]:
+def _read_metadata(path: Path) -> tuple[Optional[dict], str]:
+    """The ``rosbag2_bagfile_information`` of a bag directory, or (None, why not)."""
+    meta = path / "metadata.yaml"
+    if not meta.is_file():
+        return None, "no metadata.yaml (the recorder did not shut down cleanly, or the bag " \
+                     "was copied without it)"
     try:
-        data = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
-        info = data["rosbag2_bagfile_information"]
-        storage = info.get("storage_identifier")
-        files = list(info.get("relative_file_paths") or [])
-        topics = {t["topic_metadata"]["name"]: (t["topic_metadata"].get("type", ""),
-                                                 t.get("message_count"))
-                  for t in info.get("topics_with_message_count") or []}
-        return storage, files, topics
-    except Exception:
-        return None, [], {}
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        if not isinstance(info, dict):
+            raise TypeError("not a mapping")
+        return info, ""
+    except Exception as exc:
+        return None, f"metadata.yaml is unreadable ({type(exc).__name__})"
+
+
+def _storage_files(path: Path, report: ReadReport) -> tuple[list[Path], dict[str, int], str]:
+    """(storage files, message counts per topic from metadata.yaml, compression mode)."""
+    if path.is_file():
+        return [path], {}, ""
+    info, why = _read_metadata(path)
+    if info is None:
+        report.notes.append(f"{path}: {why}; its files were read directly")
+        files = sorted((p for p in path.iterdir() if p.is_file() and _is_storage(p)),
+                       key=_split_key)
+        if not files:
+            raise BagError(f"{path}: a directory with no .mcap or .db3 files and no usable "
+                           "metadata.yaml; not a rosbag2 bag (pass a bag directory, a .mcap or "
+                           "a .db3 file)")
+        return files, {}, ""
+    files = []
+    for rel in info.get("relative_file_paths") or []:
+        file = path / PurePath(str(rel)).name
+        plain = file.with_suffix("") if file.suffix == ".zstd" else file
+        if file.exists() or plain.exists():
+            files.append(file if file.exists() else plain)   # a crash before file compression
+        else:
+            report.problems.append(f"{file}: listed in metadata.yaml but missing")
+    if not files:
+        raise BagError(f"{path}: none of the files its metadata.yaml lists exist")
+    counts = {}
+    for entry in info.get("topics_with_message_count") or []:
+        try:
+            counts[entry["topic_metadata"]["name"]] = int(entry["message_count"])
+        except (KeyError, TypeError, ValueError):
+            pass
+    return files, counts, str(info.get("compression_mode") or "").lower()
+
+
+def _is_storage(path: Path) -> bool:
+    name = path.name[:-5] if path.name.endswith(".zstd") else path.name
+    return name.endswith(_STORAGE_SUFFIXES)
+
+
+def _plain(file: Path, bag: Bag) -> tuple[Path, str]:
+    """A path rosbags and salvage can read for ``file`` (decompressed if it is a ``.zstd`` of
+    rosbag2's file compression; given a ``.mcap`` name if it has none), and its name for people."""
+    if file.suffix != ".zstd" and file.suffix in _STORAGE_SUFFIXES:
+        return file, str(file)
+    if bag._tmp is None:
+        bag._tmp = tempfile.TemporaryDirectory(prefix="mos_bag_")
+    tmp = Path(bag._tmp.name)
+    if file.suffix != ".zstd":                      # an MCAP under another name
+        link = tmp / (file.name + ".mcap")
+        link.symlink_to(file.resolve())
+        return link, str(file)
+    out = tmp / file.with_suffix("").name
+    if out.suffix not in _STORAGE_SUFFIXES:
+        out = out.with_name(out.name + ".mcap")
+    try:
+        with file.open("rb") as src, zstd.open(src, "rb") as z, out.open("wb") as dst:
+            shutil.copyfileobj(z, dst)
+    except (EOFError, zstd.ZstdError) as exc:
+        bag.report.problems.append(f"{file}: the zstd-compressed file is damaged or cut off "
+                                   f"({exc}); salvaging the {out.stat().st_size} bytes it gave")
+    except OSError as exc:
+        raise BagError(f"{file}: cannot decompress it into {tmp} ({exc.strerror}); make room "
+                       "there or point TMPDIR elsewhere") from None
+    return out, f"{file} (decompressed)"
 
 
 def open_bag(path: str | os.PathLike[str]) -> Bag:
-    """Open a rosbag2 bag directory, a bare ``.mcap`` file, or a SQLite3 ``.db3`` bag.
+    """Open a rosbag2 bag directory, a bare ``.mcap`` file, or a SQLite3 ``.db3`` file.
 
-    A bag directory without ``metadata.yaml`` (rosbag2 writes it on a clean shutdown only) is
-    read from its ``.mcap`` files. A damaged or cut-off MCAP is surveyed for salvage.
+    Every storage file is read by rosbags, unless it is an MCAP that is cut off, damaged, or
+    outside what rosbags reads: that one is surveyed and read front to back
+    (:mod:`mos_monitor.salvage`). Compression modes ``file`` and ``message`` are undone here, so
+    that a bag directory without ``metadata.yaml`` (rosbag2 writes it on a clean shutdown only)
+    is read the same.
 
     Raises:
         BagError: the path does not exist, or nothing in it can be read.
@@ -794,52 +518,42 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such file or directory")
-    metadata_topics: dict = {}
-    if path.is_file():
-        if path.suffix == ".db3":
-            return _open_sqlite(path.parent if (path.parent / "metadata.yaml").exists() else path)
-        bag = Bag(path, [path], "mcap", {})
-    else:
-        storage, rel, metadata_topics = _read_metadata(path)
-        if storage == "sqlite3" or (storage is None and list(path.glob("*.db3"))):
-            return _open_sqlite(path)
-        files = [path / r for r in rel] if rel else sorted(path.glob("*.mcap"), key=_split_key)
-        if not files:
-            raise BagError(f"{path}: a directory with no .mcap files and no usable metadata.yaml; "
-                           "not a rosbag2 bag")
-        bag = Bag(path, files, "mcap", metadata_topics)
-        if not (path / "metadata.yaml").exists():
-            bag.report.problems.append(
-                f"{path}: no metadata.yaml (the recorder did not shut down cleanly)")
+    bag = Bag(path)
+    report = bag.report
     try:
-        bag._open_mcap()
+        files, metadata_counts, compression = _storage_files(path, report)
+        # rosbag2's message compression: said by metadata.yaml, or unknown without it
+        bag._inflate = compression == "message" or not (path / "metadata.yaml").is_file()
+        for file in files:
+            plain, name = _plain(file, bag)
+            bag._add(_open_file(plain, name, report))
+        if not bag.topics:
+            raise BagError(f"{path}: no topics could be read (no channel records before the "
+                           "damage, or an empty recording)")
+        modes = {s.mode for s in bag._sources}
+        report.mode = "scan" if "scan" in modes else "sqlite3" if modes == {"sqlite3"} \
+            else "indexed"
+        report.expected = {t: i.count for t, i in bag.topics.items() if i.count is not None}
+        if report.mode == "scan":
+            # what the recorder wrote, if its metadata.yaml survived: more than was readable
+            for topic, count in metadata_counts.items():
+                if count > report.expected.get(topic, 0):
+                    report.expected[topic] = count
+        bag._opened = (list(report.losses), list(report.problems), list(report.notes),
+                       report.stopped_at, report.stop_reason)
     except BaseException:
         bag.close()
         raise
     return bag
 
 
-def _open_sqlite(path: Path) -> Bag:
-    from rosbags.rosbag2 import Reader
-    try:
-        reader = Reader(path)
-        reader.open()
-    except Exception as exc:
-        raise BagError(f"{path}: cannot read this SQLite3 bag: {exc}") from None
-    bag = Bag(path, [path], "sqlite3", {})
-    bag.report.mode = "sqlite3"
-    bag._rosbags = reader
-    for c in reader.connections:
-        bag._add_topic(c.topic, c.msgtype, c.ext.serialization_format, c.msgcount)
-        bag.report.expected[c.topic] = bag.topics[c.topic].count or 0
-    return bag
-
+# -- finding bags ---------------------------------------------------------------------------------
 
 def _is_bag_dir(path: Path) -> bool:
     if (path / "metadata.yaml").is_file():
         return True
-    mcaps = list(path.glob("*.mcap"))
-    return bool(mcaps) and all(_split_key(p)[0] == path.name for p in mcaps)
+    files = [p for p in path.glob("*") if p.is_file() and _is_storage(p)]
+    return bool(files) and all(_split_key(p)[0] == path.name for p in files)
 
 
 def discover_bags(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
@@ -876,6 +590,6 @@ def _search(directory: Path) -> list[Path]:
                 found.append(entry)
             else:
                 found.extend(_search(entry))
-        elif entry.suffix in (".mcap", ".db3") and entry.is_file():
+        elif entry.suffix in _STORAGE_SUFFIXES and entry.is_file():
             found.append(entry)
     return found

@@ -65,7 +65,9 @@ def test_directory_without_metadata(bag, tmp_path):
     (crashed / "metadata.yaml").unlink()
     with open_bag(crashed) as b:
         got = list(b.messages())
-        assert any("no metadata.yaml" in p for p in b.report.problems)
+        # a missing metadata.yaml costs nothing when the files are whole (it used to count as
+        # damage, so that complete files from other tools were replayed as salvaged)
+        assert any("no metadata.yaml" in n for n in b.report.notes) and b.report.complete
     assert got == rosbags_messages(bag)
     assert discover_bags([tmp_path]) == [crashed]
 
