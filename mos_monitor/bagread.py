@@ -17,7 +17,6 @@ import itertools
 import operator
 import os
 import re
-import shutil
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -165,7 +164,7 @@ class _RosbagsFile:
     CRC), the rest of the file is read by salvage from where rosbags stopped."""
 
     def __init__(self, path: Path, name: str, verdict: Optional[salvage.Verdict]) -> None:
-        self.path, self.name = path, name
+        self.path, self.name, self.verdict = path, name, verdict
         self.mode = "sqlite3" if verdict is None else "indexed"
         self.reader = Reader(path)
         self.reader.open()
@@ -205,7 +204,7 @@ class _RosbagsFile:
                 return
             report.notes.append(f"{self.name}: rosbags stopped after log time {last} ns "
                                 f"({exc}); the rest was read front to back")
-            found = salvage.survey(self.path, self.name)
+            found = salvage.survey(self.path, self.name, self.verdict.channels)
             report.add_survey(found, os.path.getsize(self.path))
             yield from _salvaged(self.path, found, wanted, report, after=(last, tied))
         finally:
@@ -359,11 +358,12 @@ class Bag:
             merged = heapq.merge(*streams, key=operator.itemgetter(2))
         yield from merged
         short = {t: n for t, n in report.messages.items() if n < report.expected.get(t, n)}
-        if short and report.mode == "indexed":
+        if short and report.mode == "indexed" and not report.losses:
             # rosbags skipped what it could not parse inside a chunk: find out where
             for source in self._sources:
                 if isinstance(source, _RosbagsFile) and source.mode == "indexed":
-                    report.losses.extend(salvage.survey(source.path, source.name).losses)
+                    report.losses.extend(salvage.survey(source.path, source.name,
+                                                        source.verdict.channels).losses)
             report.problems.extend(f"{t}: read {n} messages, the index lists "
                                    f"{report.expected[t]}" for t, n in sorted(short.items()))
 
@@ -492,15 +492,32 @@ def _plain(file: Path, bag: Bag) -> tuple[Path, str]:
     if out.suffix not in _STORAGE_SUFFIXES:
         out = out.with_name(out.name + ".mcap")
     try:
-        with file.open("rb") as src, zstd.open(src, "rb") as z, out.open("wb") as dst:
-            shutil.copyfileobj(z, dst)
-    except (EOFError, zstd.ZstdError) as exc:
-        bag.report.problems.append(f"{file}: the zstd-compressed file is damaged or cut off "
-                                   f"({exc}); salvaging the {out.stat().st_size} bytes it gave")
+        why = _decompress_file(file, out)
     except OSError as exc:
         raise BagError(f"{file}: cannot decompress it into {tmp} ({exc.strerror}); make room "
                        "there or point TMPDIR elsewhere") from None
+    if why:
+        bag.report.problems.append(f"{file}: the zstd-compressed file is {why}; salvaging the "
+                                   f"{out.stat().st_size} bytes it gave")
     return out, f"{file} (decompressed)"
+
+
+def _decompress_file(src: Path, dst: Path) -> str:
+    """Decompress the zstd file ``src`` into ``dst`` as far as it goes; "" if whole, else what
+    is wrong (everything before the damage is written)."""
+    with src.open("rb") as fin, dst.open("wb") as fout:
+        inflater, partial = zstd.ZstdDecompressor(), False
+        for block in iter(lambda: fin.read(1 << 20), b""):
+            while block:
+                try:
+                    fout.write(inflater.decompress(block))
+                except zstd.ZstdError as exc:
+                    return f"damaged ({exc})"
+                if inflater.eof:                      # a frame ends; another may follow
+                    block, inflater, partial = inflater.unused_data, zstd.ZstdDecompressor(), False
+                else:
+                    block, partial = b"", True
+    return "cut off (its last zstd frame is incomplete)" if partial else ""
 
 
 def open_bag(path: str | os.PathLike[str]) -> Bag:

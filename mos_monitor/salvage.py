@@ -40,6 +40,10 @@ class Unreadable(Exception):
     """Nothing of the file can be read (not an MCAP, empty, no header)."""
 
 
+class _Damaged(Exception):
+    """The data section is damaged where the check had to read it."""
+
+
 @dataclass
 class ChunkLoss:
     """A chunk (or part of one) that could not be read."""
@@ -247,6 +251,20 @@ def _walk_record(f: BinaryIO, pos: int, end: int, walked: _Walked, chunk: Option
     return pos + _HEAD.size + length
 
 
+def _known_records(summary: Summary) -> dict[int, tuple[int, int, int, int]]:
+    """The records the chunk index places in the data section: {offset: (chunk offset, channel
+    id, message count, record size)}, channel id -1 for the chunks themselves."""
+    out = {}
+    for ci in summary.chunk_indexes:
+        out[ci.chunk_start_offset] = (ci.chunk_start_offset, -1, 0, ci.chunk_length)
+        ends = sorted((at, cid) for cid, at in ci.message_index_offsets.items())
+        stops = [at for at, _ in ends[1:]] + [
+            ci.chunk_start_offset + ci.chunk_length + ci.message_index_length]
+        for (at, cid), stop in zip(ends, stops):
+            out[at] = (ci.chunk_start_offset, cid, max(0, stop - at - 15) // 16, stop - at)
+    return out
+
+
 def _index_disagrees(summary: Summary, walked: _Walked) -> str:
     """How the chunk index disagrees with the walked data section ("" if it does not)."""
     for ci in summary.chunk_indexes:
@@ -324,7 +342,7 @@ def _declarations_disagree(f: BinaryIO, summary: Summary, walked: _Walked,
             break
         chunk, records, why = _read_chunk(f, offset, messages=False)
         if why:
-            return f"the chunk at byte {offset} is damaged ({why})"
+            raise _Damaged(f"the chunk at byte {offset} is damaged ({why})")
         for record in records:
             if why := compare(record):
                 return why
@@ -372,7 +390,7 @@ def check(path: Path) -> Verdict:
         if summary is None:
             return Verdict(False, "the file has no summary section (unindexed)")
         walked, breaks = _Walked(), []
-        indexed = sorted(ci.chunk_start_offset for ci in summary.chunk_indexes)
+        known = _known_records(summary)
         pos, chunk = data_start, None
         while pos >= 0:
             try:
@@ -381,10 +399,17 @@ def check(path: Path) -> Verdict:
                 walked.broken, nxt = f"the record at byte {pos} is damaged ({exc})", -1
             if pos in walked.chunks:
                 chunk = pos
-            if walked.broken:           # go on at the next chunk the index knows of
+            if walked.broken:
+                # rosbags never reads a message index record: one that is broken is taken as
+                # the summary describes it; then the walk goes on at the next record the
+                # summary knows of
                 breaks.append(walked.broken)
-                walked.broken, chunk = "", None
-                nxt = next((at for at in indexed if at > pos), -1)
+                walked.broken = ""
+                if pos in known and known[pos][0] in walked.indexes:
+                    owner, cid, count, size = known[pos]
+                    walked.indexes[owner][cid] = (pos, count, size)
+                nxt = next((at for at in sorted(known) if at > pos), -1)
+                chunk = known[nxt][0] if nxt in known and known[nxt][1] >= 0 else None
             pos = nxt
         if walked.loose_messages:
             return Verdict(False, "messages lie outside chunks (rosbags reads only the chunks "
@@ -400,8 +425,13 @@ def check(path: Path) -> Verdict:
                     return Verdict(False, f"the chunk at byte {offset} has no message index "
                                    "(rosbags would skip it)")
             counts = _counts(walked)
-            why = (_statistics_disagree(summary, walked, counts)
-                   or _declarations_disagree(f, summary, walked, counts))
+            try:
+                why = (_statistics_disagree(summary, walked, counts)
+                       or _declarations_disagree(f, summary, walked, counts))
+            except _Damaged:
+                # a chunk that declares channels is damaged: everything else agrees, so the
+                # summary is trusted, and reading will find (and report) the lost chunk
+                why = ""
         if why:
             return Verdict(False, f"the summary section disagrees with the data section: {why}",
                            damaged=True)
@@ -459,7 +489,8 @@ class Survey:
     segments: list[_Segment] = field(default_factory=list)
 
 
-def survey(path: Path, name: Optional[str] = None) -> Survey:
+def survey(path: Path, name: Optional[str] = None,
+           known: Optional[dict[int, ChannelInfo]] = None) -> Survey:
     """Read an MCAP file front to back once: its channels, how many messages each holds that can
     be read, which chunks are lost and where reading stops.
 
@@ -470,6 +501,8 @@ def survey(path: Path, name: Optional[str] = None) -> Survey:
     Args:
         path: the file.
         name: the file's name in the survey's texts (default: ``path``).
+        known: channels as a checked summary declares them, for messages whose declaration in
+            the data section is lost (it was in a damaged chunk).
 
     Raises:
         Unreadable: the file is not an MCAP with a header record.
@@ -547,13 +580,15 @@ def survey(path: Path, name: Optional[str] = None) -> Survey:
                 except Exception:
                     out.problems.append(f"{out.file}: damaged schema/channel record at byte {pos}")
             pos += _HEAD.size + length
-    undeclared = sum(n for cid, n in out.counts.items() if cid not in declared)
+    out.channels = {cid: ChannelInfo(cid, ch.topic, _schema_name(schemas, ch),
+                                     ch.message_encoding) for cid, ch in declared.items()}
+    for cid in out.counts.keys() - out.channels.keys() & (known or {}).keys():
+        out.channels[cid] = known[cid]         # declared in a lost chunk; the summary knows it
+    undeclared = sum(n for cid, n in out.counts.items() if cid not in out.channels)
     if undeclared:
         out.problems.append(f"{out.file}: {undeclared} messages on undeclared channels "
                             "(skipped)")
-    out.counts = {cid: n for cid, n in out.counts.items() if cid in declared}
-    out.channels = {cid: ChannelInfo(cid, ch.topic, _schema_name(schemas, ch),
-                                     ch.message_encoding) for cid, ch in declared.items()}
+    out.counts = {cid: n for cid, n in out.counts.items() if cid in out.channels}
     out.span = (min(times), max(times)) if times else None
     return out
 
