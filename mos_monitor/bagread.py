@@ -1,7 +1,7 @@
-"""Open a rosbag2 bag and read its messages as raw CDR bytes: rosbags for every healthy file,
-:mod:`mos_monitor.salvage` for an MCAP that is cut off or damaged.
+"""Open a rosbag2 bag and read its messages as raw CDR bytes.
 
-One API for every consumer (the replay tool, the real-time ``play`` tool)::
+rosbags reads every healthy storage file; :mod:`mos_monitor.salvage` reads an MCAP that is cut
+off or damaged. One API for every consumer (the replay tool, the real-time ``play`` tool)::
 
     with open_bag("bags/small_backward") as bag:   # a bag directory, a .mcap or a .db3 file
         bag.topics                                 # {"/com": TopicInfo(...), ...}
@@ -16,23 +16,16 @@ import heapq
 import itertools
 import operator
 import os
-import re
-import sys
 import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path, PurePath
-from typing import Iterable, Iterator, Optional, Protocol, Sequence
+from pathlib import Path
+from typing import Iterable, Iterator, Optional, Protocol
 
-import yaml
 from rosbags.rosbag2 import Reader
 
-from . import salvage
+from . import mcapcheck, salvage
+from .bagfiles import BagError, discover_bags, layout, plain_copy, zstd
 from .salvage import ChunkLoss
-
-if sys.version_info >= (3, 14):  # pragma: no cover
-    from compression import zstd
-else:
-    from backports import zstd  # rosbags' own zstd dependency
 
 __all__ = [
     "Bag", "BagError", "ChunkLoss", "ReadReport", "TopicInfo", "discover_bags", "open_bag",
@@ -40,12 +33,6 @@ __all__ = [
 
 Message = tuple[str, str, int, bytes]       # topic, msgtype, log_time_ns, raw CDR
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"            # a CDR payload starts with 0x00, never with this
-_STORAGE_SUFFIXES = (".mcap", ".db3")
-_SPLIT = re.compile(r"^(?P<stem>.*)_(?P<index>\d+)\.(mcap|db3)(\.zstd)?$")
-
-
-class BagError(Exception):
-    """The input cannot be read at all; the message says which file, why, and what to do."""
 
 
 @dataclass
@@ -104,10 +91,11 @@ class ReadReport:
 
     @property
     def complete(self) -> bool:
+        """Whether nothing was lost."""
         return self.stopped_at is None and not self.losses and not self.problems
 
     def summary(self) -> str:
-        """A few lines for a person: counts, span, losses, where it stopped, notes."""
+        """Say in a few lines what was read, lost, and where reading stopped."""
         total = sum(self.messages.values())
         span = ""
         if self.first_ns is not None and self.last_ns is not None:
@@ -129,13 +117,14 @@ class ReadReport:
         return "\n".join(lines)
 
     def add_survey(self, found: salvage.Survey, size: int) -> None:
-        """Take in what a salvage survey of one file found."""
+        """Take in what the salvage survey of one file found."""
         self.file_sizes[found.file] = size
         self.losses.extend(found.losses)
         self.problems.extend(found.problems)
         if found.stopped_at is not None:
             if self.stopped_at is None:
-                self.stopped_at, self.stop_reason = (found.file, found.stopped_at), found.stop_reason
+                self.stopped_at = (found.file, found.stopped_at)
+                self.stop_reason = found.stop_reason
             else:
                 self.problems.append(f"{found.file}: reading stopped at byte {found.stopped_at}: "
                                      f"{found.stop_reason}")
@@ -151,19 +140,23 @@ class _Source(Protocol):
     span: Optional[tuple[int, int]]                # first and last log time, if any message
 
     def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
-        """The file's messages on the wanted topics (all if None), ascending in log time; counts
-        them per topic in ``report.messages`` and widens the report's log-time span."""
+        """Yield the file's messages on the wanted topics (all if None), ascending in log time.
+
+        Counts them per topic in ``report.messages`` and widens the report's log-time span.
+        """
 
     def close(self) -> None:
         """Release the file."""
 
 
 class _RosbagsFile:
-    """A storage file that rosbags reads: a ``.db3``, or an MCAP whose summary passed
-    :func:`salvage.check`. Should rosbags still fail on a chunk the check cannot see (a bad
-    CRC), the rest of the file is read by salvage from where rosbags stopped."""
+    """A storage file that rosbags reads: a ``.db3``, or an MCAP that passed the check.
 
-    def __init__(self, path: Path, name: str, verdict: Optional[salvage.Verdict]) -> None:
+    Should rosbags still fail on a chunk that :func:`mcapcheck.check` cannot see (a bad CRC),
+    the rest of the file is read by salvage from the message where rosbags stopped.
+    """
+
+    def __init__(self, path: Path, name: str, verdict: Optional[mcapcheck.Verdict]) -> None:
         self.path, self.name, self.verdict = path, name, verdict
         self.mode = "sqlite3" if verdict is None else "indexed"
         self.reader = Reader(path)
@@ -214,7 +207,7 @@ class _RosbagsFile:
         self.reader.close()
 
 
-def _agree(conns: list, verdict: salvage.Verdict) -> None:
+def _agree(conns: list, verdict: mcapcheck.Verdict) -> None:
     """Raise ValueError unless rosbags' connections are the checked summary's channels."""
     by_id = {c.id: c for c in conns}
     for cid, channel in verdict.channels.items():
@@ -255,8 +248,10 @@ def _saw(report: ReadReport, first: Optional[int], last: Optional[int]) -> None:
 
 
 class _SalvagedFile:
-    """An MCAP read front to back by :mod:`mos_monitor.salvage`: cut off, damaged, or outside
-    what rosbags reads (no index, messages outside chunks)."""
+    """An MCAP read front to back by :mod:`mos_monitor.salvage`.
+
+    It is cut off, damaged, or outside what rosbags reads (no index, messages outside chunks).
+    """
 
     mode = "scan"
 
@@ -296,7 +291,7 @@ def _open_file(path: Path, name: str, report: ReadReport) -> _Source:
             raise BagError(f"{name}: cannot read this SQLite3 file ({exc}); a damaged SQLite3 "
                            "bag cannot be salvaged here (try sqlite3's .recover)") from None
     try:
-        verdict = salvage.check(path)
+        verdict = mcapcheck.check(path)
     except salvage.Unreadable as exc:
         raise BagError(f"{name}: {exc}") from None
     if verdict.trusted:
@@ -319,9 +314,15 @@ class Bag:
         self.report = ReadReport(str(path))
         self.topics: dict[str, TopicInfo] = {}
         self._sources: list[_Source] = []
-        self._inflate = False        # payloads may be zstd frames (rosbag2 compression mode message)
+        self._inflate = False        # payloads may be zstd frames (compression mode message)
         self._tmp: Optional[tempfile.TemporaryDirectory] = None
         self._opened: tuple = ()
+
+    def _tmpdir(self) -> Path:
+        """Return a temporary directory of the bag's own (removed by :meth:`close`)."""
+        if self._tmp is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="mos_bag_")
+        return Path(self._tmp.name)
 
     def _add(self, source: _Source) -> None:
         self._sources.append(source)
@@ -337,9 +338,11 @@ class Bag:
                 info.count = (info.count or 0) + count
 
     def messages(self, topics: Optional[Iterable[str]] = None) -> Iterator[Message]:
-        """Yield ``(topic, msgtype, log_time_ns, raw)`` for the chosen topics (default: all), in
-        ascending log time (equal log times in file order; messages that a file holds outside
-        chunks, in the order it holds them). The report is reset and filled as it runs."""
+        """Yield ``(topic, msgtype, log_time_ns, raw)`` for the chosen topics (default: all).
+
+        In ascending log time; equal log times in file order; messages that a file holds outside
+        chunks, in the order it holds them. The report is reset and filled as it runs.
+        """
         wanted = None if topics is None else set(topics)
         report = self.report
         report.losses, report.problems, report.notes, report.stopped_at, report.stop_reason = (
@@ -368,7 +371,7 @@ class Bag:
                                    f"{report.expected[t]}" for t, n in sorted(short.items()))
 
     def _inflated(self, source: Iterator[Message]) -> Iterator[Message]:
-        """Payloads decompressed where they are zstd frames (rosbag2's message compression)."""
+        """Decompress the payloads that are zstd frames (rosbag2's message compression)."""
         bad = 0
         try:
             for topic, msgtype, log_time, raw in source:
@@ -401,7 +404,7 @@ class Bag:
 
 
 def _sequential(spans: list[Optional[tuple[int, int]]]) -> bool:
-    """True if each file's messages all come at or after the previous files' (no merge needed)."""
+    """Tell whether each file's messages come at or after the previous files' (no merge)."""
     latest = None
     for span in spans:
         if span is None:
@@ -412,122 +415,16 @@ def _sequential(spans: list[Optional[tuple[int, int]]]) -> bool:
     return True
 
 
-# -- opening --------------------------------------------------------------------------------------
-
-def _split_key(path: Path) -> tuple[str, int]:
-    """(stem, split index) of a storage file: ``trial_3.mcap.zstd`` -> ("trial", 3)."""
-    m = _SPLIT.match(path.name)
-    if m:
-        return m.group("stem"), int(m.group("index"))
-    name = path.name[:-5] if path.name.endswith(".zstd") else path.name
-    return name.rsplit(".", 1)[0], -1
-
-
-def _read_metadata(path: Path) -> tuple[Optional[dict], str]:
-    """The ``rosbag2_bagfile_information`` of a bag directory, or (None, why not)."""
-    meta = path / "metadata.yaml"
-    if not meta.is_file():
-        return None, "no metadata.yaml (the recorder did not shut down cleanly, or the bag " \
-                     "was copied without it)"
-    try:
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-        if not isinstance(info, dict):
-            raise TypeError("not a mapping")
-        return info, ""
-    except Exception as exc:
-        return None, f"metadata.yaml is unreadable ({type(exc).__name__})"
-
-
-def _storage_files(path: Path, report: ReadReport) -> tuple[list[Path], dict[str, int], str]:
-    """(storage files, message counts per topic from metadata.yaml, compression mode)."""
-    if path.is_file():
-        return [path], {}, ""
-    info, why = _read_metadata(path)
-    if info is None:
-        report.notes.append(f"{path}: {why}; its files were read directly")
-        files = sorted((p for p in path.iterdir() if p.is_file() and _is_storage(p)),
-                       key=_split_key)
-        if not files:
-            raise BagError(f"{path}: a directory with no .mcap or .db3 files and no usable "
-                           "metadata.yaml; not a rosbag2 bag (pass a bag directory, a .mcap or "
-                           "a .db3 file)")
-        return files, {}, ""
-    files = []
-    for rel in info.get("relative_file_paths") or []:
-        file = path / PurePath(str(rel)).name
-        plain = file.with_suffix("") if file.suffix == ".zstd" else file
-        if file.exists() or plain.exists():
-            files.append(file if file.exists() else plain)   # a crash before file compression
-        else:
-            report.problems.append(f"{file}: listed in metadata.yaml but missing")
-    if not files:
-        raise BagError(f"{path}: none of the files its metadata.yaml lists exist")
-    counts = {}
-    for entry in info.get("topics_with_message_count") or []:
-        try:
-            counts[entry["topic_metadata"]["name"]] = int(entry["message_count"])
-        except (KeyError, TypeError, ValueError):
-            pass
-    return files, counts, str(info.get("compression_mode") or "").lower()
-
-
-def _is_storage(path: Path) -> bool:
-    name = path.name[:-5] if path.name.endswith(".zstd") else path.name
-    return name.endswith(_STORAGE_SUFFIXES)
-
-
-def _plain(file: Path, bag: Bag) -> tuple[Path, str]:
-    """A path rosbags and salvage can read for ``file`` (decompressed if it is a ``.zstd`` of
-    rosbag2's file compression; given a ``.mcap`` name if it has none), and its name for people."""
-    if file.suffix != ".zstd" and file.suffix in _STORAGE_SUFFIXES:
-        return file, str(file)
-    if bag._tmp is None:
-        bag._tmp = tempfile.TemporaryDirectory(prefix="mos_bag_")
-    tmp = Path(bag._tmp.name)
-    if file.suffix != ".zstd":                      # an MCAP under another name
-        link = tmp / (file.name + ".mcap")
-        link.symlink_to(file.resolve())
-        return link, str(file)
-    out = tmp / file.with_suffix("").name
-    if out.suffix not in _STORAGE_SUFFIXES:
-        out = out.with_name(out.name + ".mcap")
-    try:
-        why = _decompress_file(file, out)
-    except OSError as exc:
-        raise BagError(f"{file}: cannot decompress it into {tmp} ({exc.strerror}); make room "
-                       "there or point TMPDIR elsewhere") from None
-    if why:
-        bag.report.problems.append(f"{file}: the zstd-compressed file is {why}; salvaging the "
-                                   f"{out.stat().st_size} bytes it gave")
-    return out, f"{file} (decompressed)"
-
-
-def _decompress_file(src: Path, dst: Path) -> str:
-    """Decompress the zstd file ``src`` into ``dst`` as far as it goes; "" if whole, else what
-    is wrong (everything before the damage is written)."""
-    with src.open("rb") as fin, dst.open("wb") as fout:
-        inflater, partial = zstd.ZstdDecompressor(), False
-        for block in iter(lambda: fin.read(1 << 20), b""):
-            while block:
-                try:
-                    fout.write(inflater.decompress(block))
-                except zstd.ZstdError as exc:
-                    return f"damaged ({exc})"
-                if inflater.eof:                      # a frame ends; another may follow
-                    block, inflater, partial = inflater.unused_data, zstd.ZstdDecompressor(), False
-                else:
-                    block, partial = b"", True
-    return "cut off (its last zstd frame is incomplete)" if partial else ""
-
+# -- opening ----------------------------------------------------------------------------------
 
 def open_bag(path: str | os.PathLike[str]) -> Bag:
     """Open a rosbag2 bag directory, a bare ``.mcap`` file, or a SQLite3 ``.db3`` file.
 
     Every storage file is read by rosbags, unless it is an MCAP that is cut off, damaged, or
-    outside what rosbags reads: that one is surveyed and read front to back
-    (:mod:`mos_monitor.salvage`). Compression modes ``file`` and ``message`` are undone here, so
-    that a bag directory without ``metadata.yaml`` (rosbag2 writes it on a clean shutdown only)
-    is read the same.
+    outside what rosbags reads (:mod:`mos_monitor.mcapcheck` decides): that one is surveyed and
+    read front to back (:mod:`mos_monitor.salvage`). rosbag2's compression modes ``file`` and
+    ``message`` are undone here, file by file, so that a bag whose files are partly whole and
+    partly cut (a crashed split recording, without metadata.yaml) is read the same way.
 
     Raises:
         BagError: the path does not exist, or nothing in it can be read.
@@ -538,11 +435,15 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
     bag = Bag(path)
     report = bag.report
     try:
-        files, metadata_counts, compression = _storage_files(path, report)
+        files = layout(path)
+        report.notes.extend(files.notes)
+        report.problems.extend(files.problems)
         # rosbag2's message compression: said by metadata.yaml, or unknown without it
-        bag._inflate = compression == "message" or not (path / "metadata.yaml").is_file()
-        for file in files:
-            plain, name = _plain(file, bag)
+        bag._inflate = files.compression == "message" or not files.metadata
+        for file in files.files:
+            plain, name, problem = plain_copy(file, bag._tmpdir)
+            if problem:
+                report.problems.append(problem)
             bag._add(_open_file(plain, name, report))
         if not bag.topics:
             raise BagError(f"{path}: no topics could be read (no channel records before the "
@@ -553,7 +454,7 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
         report.expected = {t: i.count for t, i in bag.topics.items() if i.count is not None}
         if report.mode == "scan":
             # what the recorder wrote, if its metadata.yaml survived: more than was readable
-            for topic, count in metadata_counts.items():
+            for topic, count in files.counts.items():
                 if count > report.expected.get(topic, 0):
                     report.expected[topic] = count
         bag._opened = (list(report.losses), list(report.problems), list(report.notes),
@@ -562,51 +463,3 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
         bag.close()
         raise
     return bag
-
-
-# -- finding bags ---------------------------------------------------------------------------------
-
-def _is_bag_dir(path: Path) -> bool:
-    if (path / "metadata.yaml").is_file():
-        return True
-    files = [p for p in path.glob("*") if p.is_file() and _is_storage(p)]
-    return bool(files) and all(_split_key(p)[0] == path.name for p in files)
-
-
-def discover_bags(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
-    """Expand arguments into bags: a bag directory or a ``.mcap``/``.db3`` file is one bag; any
-    other directory is searched (recursively, sorted by name) for bags. The order is
-    deterministic: arguments in order, each directory's bags sorted by path.
-
-    Raises:
-        BagError: an argument does not exist, or a directory holds no bag.
-    """
-    out: list[Path] = []
-    for arg in paths:
-        path = Path(arg)
-        if not path.exists():
-            raise BagError(f"{path}: no such file or directory")
-        if path.is_file() or _is_bag_dir(path):
-            out.append(path)
-            continue
-        found = _search(path)
-        if not found:
-            raise BagError(f"{path}: no rosbag2 bag (directory with metadata.yaml or .mcap file) "
-                           "in this directory")
-        out.extend(found)
-    return out
-
-
-def _search(directory: Path) -> list[Path]:
-    found: list[Path] = []
-    for entry in sorted(directory.iterdir()):
-        if entry.name.startswith("."):
-            continue                    # e.g. a writer's temporary .name.tmp-* directory
-        if entry.is_dir():
-            if _is_bag_dir(entry):
-                found.append(entry)
-            else:
-                found.extend(_search(entry))
-        elif entry.suffix in _STORAGE_SUFFIXES and entry.is_file():
-            found.append(entry)
-    return found

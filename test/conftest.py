@@ -77,15 +77,17 @@ QOS = """- history: 3
 
 @pytest.fixture(scope="session")
 def typestore():
-    """rosbags' ROS 2 Jazzy types."""
+    """Return rosbags' ROS 2 Jazzy types."""
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
 
 
 @pytest.fixture(scope="session")
 def sample_messages(repo: Path) -> list[Msg]:
-    """Every message of the sample trial bags/small_backward, in log-time order (file order for
-    equal log times): (topic, msgtype, log_time_ns, raw CDR)."""
+    """Return every message of the sample trial bags/small_backward, in log-time order.
+
+    As (topic, msgtype, log_time_ns, raw CDR); equal log times in file order.
+    """
     from rosbags.rosbag2 import Reader
     with Reader(repo / "bags" / "small_backward") as reader:
         msgs = [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in reader.messages()]
@@ -96,8 +98,11 @@ def _write_mcap_file(path: Path, messages, typestore, *, compression: str = "zst
                      chunk_size: int = 768 * 1024, chunked: bool = True, crcs: bool = True,
                      profile: str = "ros2", qos: bool = True, compress_payloads: bool = False,
                      metadata_record: str = "") -> None:
-    """One MCAP file written by the mcap library, as rosbag2's MCAP storage plugin (with
-    ``qos``) or Foxglove and the mcap CLI (without) write a ROS 2 recording."""
+    """Write one MCAP file with the mcap library, as ROS 2 recordings are written.
+
+    With ``qos`` as rosbag2's MCAP storage plugin writes it, without as Foxglove and the mcap
+    CLI do.
+    """
     import zstandard
     from mcap.writer import CompressionType, Writer
     kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
@@ -122,7 +127,7 @@ def _write_mcap_file(path: Path, messages, typestore, *, compression: str = "zst
 
 
 def _rosbag2_metadata(files: list[tuple[str, list]], messages, compression_mode: str) -> dict:
-    """metadata.yaml as rosbag2 (Jazzy, version 9) writes it."""
+    """Return metadata.yaml as rosbag2 (Jazzy, version 9) writes it."""
     def span(msgs):
         return {"starting_time": {"nanoseconds_since_epoch": min(m[2] for m in msgs)},
                 "duration": {"nanoseconds": max(m[2] for m in msgs) - min(m[2] for m in msgs)}}
@@ -146,11 +151,13 @@ def _rosbag2_metadata(files: list[tuple[str, list]], messages, compression_mode:
 
 @pytest.fixture(scope="session")
 def write_rosbag2(typestore):
-    """A function writing ``messages`` into a bag directory as ``ros2 bag record -s mcap``
-    writes it: ``split`` files ``<name>_<i>.mcap`` (consecutive in time), compression mode
-    ``none``/``file`` (each file zstd-compressed to ``.mcap.zstd``)/``message`` (each payload
-    zstd-compressed), chunk compression ``zstd``/``lz4``/``""``, and metadata.yaml (unless
-    ``metadata=False``, as after a crash). Returns the directory."""
+    """Return a function that writes a bag directory as ``ros2 bag record -s mcap`` does.
+
+    ``write(path, messages, ...)`` writes ``split`` files ``<name>_<i>.mcap`` (consecutive in
+    time), compression mode ``none``/``file`` (each file zstd-compressed to ``.mcap.zstd``)/
+    ``message`` (each payload zstd-compressed), chunk compression ``zstd``/``lz4``/``""``, and
+    metadata.yaml (unless ``metadata=False``, as after a crash). It returns the directory.
+    """
     import yaml
     import zstandard
 
@@ -180,9 +187,11 @@ def write_rosbag2(typestore):
 
 @pytest.fixture(scope="session")
 def write_mcap(typestore):
-    """A function writing ``messages`` into one bare MCAP file with the mcap library (keyword
-    options: compression ``zstd``/``lz4``/``""``, chunk_size, chunked, crcs, profile, qos).
-    Returns the file."""
+    """Return a function that writes one bare MCAP file with the mcap library.
+
+    ``write(path, messages, **options)``; options: compression ``zstd``/``lz4``/``""``,
+    chunk_size, chunked, crcs, profile, qos. It returns the file.
+    """
     def write(path: Path, messages, **options) -> Path:
         _write_mcap_file(path, messages, typestore, **options)
         return path
@@ -192,9 +201,12 @@ def write_mcap(typestore):
 
 @pytest.fixture(scope="session")
 def write_rosbags(typestore):
-    """A function writing ``messages`` with rosbags' Writer: storage ``mcap``/``sqlite3``,
-    compression mode ``none``/``file``/``message``/``storage`` (zstd chunks). Returns the
-    bag directory."""
+    """Return a function that writes a bag with rosbags' Writer.
+
+    ``write(path, messages, storage=..., compression_mode=...)``: storage ``mcap``/``sqlite3``,
+    compression mode ``none``/``file``/``message``/``storage`` (zstd chunks). It returns the
+    bag directory.
+    """
     from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     def write(path: Path, messages, *, storage: str = "mcap",
@@ -217,9 +229,11 @@ def write_rosbags(typestore):
 
 @pytest.fixture(scope="session")
 def mcap_messages():
-    """A function: the messages mcap's own non-seeking reader gets from an MCAP file read front
-    to back, as (topic, log_time_ns, data), sorted by log time (stable); what comes before an
-    error (a cut file) counts."""
+    """Return a function giving what mcap's own non-seeking reader gets from an MCAP file.
+
+    Read front to back, as (topic, log_time_ns, data), sorted by log time (stable); what comes
+    before an error (a cut file) counts.
+    """
     from mcap.reader import NonSeekingReader
 
     def read(path: Path) -> list[tuple[str, int, bytes]]:
@@ -237,8 +251,11 @@ def mcap_messages():
 
 @pytest.fixture(scope="session")
 def mcap_layout():
-    """A function: the records of an MCAP file's data and summary sections, as mcap's stream
-    reader finds them: [(offset, record)] (chunks not broken up), for placing damage."""
+    """Return a function giving the records of an MCAP file, to place damage.
+
+    As mcap's stream reader finds them in the data and summary sections: [(offset, record)],
+    chunks not broken up.
+    """
     from mcap.stream_reader import StreamReader
 
     def layout(path: Path) -> list:

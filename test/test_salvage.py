@@ -11,7 +11,7 @@ from mcap.records import Channel, Chunk, ChunkIndex, DataEnd, Message, MessageIn
 from mcap.stream_reader import breakup_chunk
 from rosbags.rosbag2 import Reader
 
-from mos_monitor import salvage
+from mos_monitor import mcapcheck
 from mos_monitor.bagread import BagError, open_bag
 
 
@@ -246,15 +246,15 @@ def test_a_wrong_crc_in_a_zstd_chunk(healthy, layout, tmp_path, sample_messages)
 
 
 def test_the_check(healthy, write_mcap, sample_messages, tmp_path):
-    verdict = salvage.check(healthy)
+    verdict = mcapcheck.check(healthy)
     assert verdict.trusted and not verdict.reason and not verdict.damaged
     assert sum(verdict.counts.values()) == len(sample_messages)
     assert verdict.span == (sample_messages[0][2], sample_messages[-1][2])
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(healthy.read_bytes()[:-100])
-    assert not salvage.check(cut).trusted and salvage.check(cut).damaged
+    assert not mcapcheck.check(cut).trusted and mcapcheck.check(cut).damaged
     loose = write_mcap(tmp_path / "loose.mcap", sample_messages, chunked=False)
-    verdict = salvage.check(loose)
+    verdict = mcapcheck.check(loose)
     assert not verdict.trusted and not verdict.damaged and "outside chunks" in verdict.reason
 
 
