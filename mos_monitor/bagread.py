@@ -23,7 +23,7 @@ from typing import Iterable, Iterator, Optional, Protocol
 
 from rosbags.rosbag2 import Reader
 
-from . import mcapcheck, salvage
+from . import mcapcheck, readahead, salvage
 from .bagfiles import BagError, discover_bags, layout, plain_copy, zstd
 from .salvage import ChunkLoss
 
@@ -176,7 +176,14 @@ class _RosbagsFile:
     def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
         conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
         if not conns:
-            return
+            return iter(())
+        if readahead.available():
+            return self._ahead(conns, wanted, report)
+        return self._here(conns, wanted, report)
+
+    def _here(self, conns: list, wanted: Optional[set[str]],
+              report: ReadReport) -> Iterator[Message]:
+        """Read in this process."""
         counts = report.messages
         first, last, tied = None, -1, 0
         try:
@@ -191,17 +198,55 @@ class _RosbagsFile:
         except Exception as exc:  # rosbags stops at a chunk it cannot decode
             _saw(report, first, last)
             first = None
-            if self.mode == "sqlite3":
-                report.problems.append(f"{self.name}: reading stopped after log time {last} ns "
-                                       f"({type(exc).__name__}: {exc})")
-                return
-            report.notes.append(f"{self.name}: rosbags stopped after log time {last} ns "
-                                f"({exc}); the rest was read front to back")
-            found = salvage.survey(self.path, self.name, self.verdict.channels)
-            report.add_survey(found, os.path.getsize(self.path))
-            yield from _salvaged(self.path, found, wanted, report, after=(last, tied))
+            yield from self._rest(f"{type(exc).__name__}: {exc}", last, tied, wanted, report)
         finally:
             _saw(report, first, last)
+
+    def _ahead(self, conns: list, wanted: Optional[set[str]],
+               report: ReadReport) -> Iterator[Message]:
+        """Read in a child process (:mod:`mos_monitor.readahead`), handed over in batches."""
+        counts = report.messages
+        first = last = None
+        end = readahead.End("the reading process ended unexpectedly")
+        try:
+            for item in readahead.read(self.path, [c.id for c in conns]):
+                if isinstance(item, readahead.End):
+                    end = item
+                    break
+                batch, batch_counts = item
+                if not batch:
+                    continue
+                if first is None:
+                    first = batch[0][2]
+                rest = iter(batch)
+                try:
+                    yield from rest
+                except GeneratorExit:            # the consumer stops inside this batch
+                    left = operator.length_hint(rest)
+                    for topic, n in readahead.yielded(batch, left).items():
+                        counts[topic] += n
+                    last = batch[len(batch) - left - 1][2]
+                    raise
+                for topic, n in batch_counts.items():
+                    counts[topic] += n
+                last = batch[-1][2]
+        finally:
+            _saw(report, first, last)
+        if end.error:
+            yield from self._rest(end.error, end.last, end.tied, wanted, report)
+
+    def _rest(self, error: str, last: int, tied: int, wanted: Optional[set[str]],
+              report: ReadReport) -> Iterator[Message]:
+        """Go on front to back after rosbags stopped at ``error`` (past ``tied`` at ``last``)."""
+        if self.mode == "sqlite3":
+            report.problems.append(f"{self.name}: reading stopped after log time {last} ns "
+                                   f"({error})")
+            return
+        report.notes.append(f"{self.name}: rosbags stopped after log time {last} ns ({error}); "
+                            "the rest was read front to back")
+        found = salvage.survey(self.path, self.name, self.verdict.channels)
+        report.add_survey(found, os.path.getsize(self.path))
+        yield from _salvaged(self.path, found, wanted, report, after=(last, tied))
 
     def close(self) -> None:
         self.reader.close()

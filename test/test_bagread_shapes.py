@@ -75,7 +75,7 @@ def rosbags_read(path: Path):
 
 @pytest.mark.parametrize("shape", list(SHAPES))
 def test_every_message_in_log_time_order_and_complete(shape, writers, sample_messages,
-                                                      tmp_path):
+                                                      tmp_path, read_mode):
     write, rosbags_reads = SHAPES[shape]
     path = write(writers, tmp_path / "trial", sample_messages)
     got, report, topics = read_all(path)
@@ -160,3 +160,17 @@ def test_a_bare_mcap_under_another_name(writers, sample_messages, tmp_path):
     shutil.copy(path, other)
     got, report, _ = read_all(other)
     assert got == sample_messages and report.complete
+
+
+def test_stopping_early_counts_what_was_taken_and_ends_the_reader(writers, sample_messages,
+                                                                  tmp_path, read_mode):
+    import multiprocessing
+    bag = writers.rosbag2(tmp_path / "trial", sample_messages * 1)
+    with open_bag(bag) as b:
+        messages = b.messages()
+        taken = [next(messages) for _ in range(1000)]
+        messages.close()
+        counts = dict(b.report.messages)
+        assert b.report.last_ns == taken[-1][2]
+    assert counts == {t: sum(m[0] == t for m in taken) for t in counts}
+    assert not [p for p in multiprocessing.active_children() if p.name == "mos-bag-reader"]

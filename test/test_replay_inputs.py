@@ -90,3 +90,41 @@ def test_a_bad_chunk_is_salvaged_with_exit_3(write_mcap, mcap_layout, sample_mes
     rows, summary = outputs(tmp_path / "out")
     assert 0 < len(rows) < sum(m[0] == "/com" for m in sample_messages)
     assert all("salvaged" in r["note"] for r in summary)
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
+def test_interrupted_while_reading_ahead_leaves_no_reader_behind(how, repo, write_rosbag2,
+                                                                 sample_messages, tmp_path):
+    """The child process that reads ahead ends with the replay, quietly."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    span = sample_messages[-1][2] - sample_messages[0][2] + 10_000_000
+    longer = [(t, mt, lt + k * span, raw) for k in range(40) for t, mt, lt, raw in sample_messages]
+    first = write_rosbag2(tmp_path / "in" / "a", sample_messages)
+    write_rosbag2(tmp_path / "in" / "b", longer)
+    out = tmp_path / "out_interrupted"
+    env = dict(os.environ, PYTHONPATH=str(repo))
+    proc = subprocess.Popen([sys.executable, "-m", "mos_monitor.replay", str(first.parent), "-o",
+                             str(out), "--no-figure"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    for line in proc.stdout:                 # the first bag is done: the second is being read
+        if line.startswith("  wrote"):
+            break
+    time.sleep(0.5)
+    proc.send_signal(getattr(signal, how))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == replay.EXIT_INTERRUPTED, err
+    assert "Traceback" not in err
+    time.sleep(0.5)
+    left = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                if str(out).encode() in f.read():
+                    left.append(pid)
+        except OSError:
+            pass
+    assert left == []
