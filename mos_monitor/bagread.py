@@ -206,12 +206,12 @@ class _RosbagsFile:
                report: ReadReport) -> Iterator[Message]:
         """Read in a child process (:mod:`mos_monitor.readahead`), handed over in batches."""
         counts = report.messages
-        first = last = None
-        end = readahead.End("the reading process ended unexpectedly")
+        first, last, tied = None, -1, 0
+        error = "the reading process ended unexpectedly"
         try:
             for item in readahead.read(self.path, [c.id for c in conns]):
                 if isinstance(item, readahead.End):
-                    end = item
+                    error = item.error
                     break
                 batch, batch_counts = item
                 if not batch:
@@ -229,11 +229,11 @@ class _RosbagsFile:
                     raise
                 for topic, n in batch_counts.items():
                     counts[topic] += n
-                last = batch[-1][2]
+                last, tied = readahead.last_and_tied(batch, last, tied)
         finally:
-            _saw(report, first, last)
-        if end.error:
-            yield from self._rest(end.error, end.last, end.tied, wanted, report)
+            _saw(report, first, last if first is not None else None)
+        if error:
+            yield from self._rest(error, last, tied, wanted, report)
 
     def _rest(self, error: str, last: int, tied: int, wanted: Optional[set[str]],
               report: ReadReport) -> Iterator[Message]:

@@ -22,7 +22,7 @@ from typing import Iterator, Union
 
 from rosbags.rosbag2 import Reader
 
-__all__ = ["ENABLED", "End", "available", "read"]
+__all__ = ["ENABLED", "End", "available", "last_and_tied", "read", "yielded"]
 
 ENABLED = True                    # tests switch it off to read in the consumer's process
 BATCH_BYTES = 1 << 20             # payload bytes per batch: ~1 MiB, like an MCAP chunk
@@ -32,17 +32,9 @@ Message = tuple[str, str, int, bytes]
 
 @dataclass
 class End:
-    """The last word of the reading process.
-
-    Attributes:
-        error: why rosbags stopped before the end ("" if it did not).
-        last: the log time of the last message handed over (-1 if none).
-        tied: how many messages at that log time were handed over.
-    """
+    """The last word of the reading process: why rosbags stopped early ("" if it did not)."""
 
     error: str = ""
-    last: int = -1
-    tied: int = 0
 
 
 def available() -> bool:
@@ -95,6 +87,19 @@ def read(path: Path, ids: list[int]) -> Iterator[Union[tuple[list[Message], Coun
         child.join(5.0)
 
 
+def last_and_tied(batch: list[Message], last: int, tied: int) -> tuple[int, int]:
+    """Return the log time of the last message so far, and how many messages have it.
+
+    ``last`` and ``tied`` are those of the batches before ``batch``.
+    """
+    end = batch[-1][2]
+    k = len(batch)
+    while k and batch[k - 1][2] == end:
+        k -= 1
+    run = len(batch) - k
+    return end, run + tied if k == 0 and end == last else run
+
+
 def yielded(batch: list[Message], rest: int) -> Counter:
     """Count per topic the messages of ``batch`` handed on when ``rest`` of them were left."""
     return Counter(map(operator.itemgetter(0), batch[:len(batch) - rest]))
@@ -116,10 +121,6 @@ def _child(path: Path, ids: set[int], sender: Connection) -> None:
             with Reader(path) as reader:
                 conns = [c for c in reader.connections if c.id in ids]
                 for conn, log_time, raw in reader.messages(connections=conns):
-                    if log_time == end.last:
-                        end.tied += 1
-                    else:
-                        end.last, end.tied = log_time, 1
                     batch.append((conn.topic, conn.msgtype, log_time, raw))
                     counts[conn.topic] += 1
                     size += len(raw)
