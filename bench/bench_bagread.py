@@ -4,10 +4,8 @@ Run:  ./mos python bench/bench_bagread.py [--repeat-trials N] [--repeats R]
 
 Readers, each over every message of the same bag, raw bytes only (no deserialization), best of R:
 
-* ``bagread``: ``open_bag(BAG).messages()`` (opening included), rosbags in this process;
-* ``bagread ahead``: the same with rosbags in a child process (:mod:`mos_monitor.readahead`,
-  what a replay on two cores does); its consumer's own CPU time is printed too;
-* ``bagread cut``: ``bagread`` on a copy of the bag's MCAP cut at 70 % (the salvage path);
+* ``bagread``: ``open_bag(BAG).messages()`` (opening included);
+* ``bagread cut``: the same on a copy of the bag's MCAP cut at 70 % (the salvage path);
 * ``rosbags``: ``rosbags.rosbag2.Reader(BAG).messages()``;
 * ``mcap``: ``mcap.reader.NonSeekingReader(f).iter_messages(log_time_order=False)``.
 
@@ -32,7 +30,6 @@ from mcap.reader import NonSeekingReader  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 
 from bench_replay import source_bag, tile  # noqa: E402
-from mos_monitor import readahead  # noqa: E402
 from mos_monitor.bagread import open_bag  # noqa: E402
 
 
@@ -83,11 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         cut = tmp / "cut.mcap"
         cut.write_bytes(data[: int(len(data) * 0.7)])
         print(f"bag: {args.repeat_trials} x small_backward, {len(data) / 1e6:.1f} MB")
-        runs = (("bagread", read_bagread, bag, False), ("bagread ahead", read_bagread, bag, True),
-                ("bagread cut", read_bagread, cut, False), ("rosbags", read_rosbags, bag, False),
-                ("mcap", read_mcap, bag, False))
-        for name, fn, path, ahead in runs:
-            readahead.ENABLED = ahead
+        runs = (("bagread", read_bagread, bag), ("bagread cut", read_bagread, cut),
+                ("rosbags", read_rosbags, bag), ("mcap", read_mcap, bag))
+        for name, fn, path in runs:
             fn(path)                                    # warm the page cache and imports
             n, wall, cpu = best(fn, path, args.repeats)
             print(f"  {name:<14} {n:8d} messages {wall:7.3f} s  {n / wall:10.0f} messages/s"

@@ -23,7 +23,7 @@ from typing import Iterable, Iterator, Optional, Protocol
 
 from rosbags.rosbag2 import Reader
 
-from . import mcapcheck, readahead, salvage
+from . import mcapcheck, salvage
 from .bagfiles import BagError, discover_bags, layout, plain_copy, zstd
 from .salvage import ChunkLoss
 
@@ -176,20 +176,13 @@ class _RosbagsFile:
     def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
         conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
         if not conns:
-            return iter(())
-        if readahead.available():
-            return self._ahead(conns, wanted, report)
-        return self._here(conns, wanted, report)
-
-    def _here(self, conns: list, wanted: Optional[set[str]],
-              report: ReadReport) -> Iterator[Message]:
-        """Read in this process."""
+            return
         counts = report.messages
         first, last, tied = None, -1, 0
         try:
-            for conn, log_time, raw in self.reader.messages(connections=conns):
+            for conn, log_time, raw in _rosbags_messages(self.reader, conns, self.verdict):
                 counts[conn.topic] += 1
-                if log_time != last:             # rosbags yields in ascending log time
+                if log_time != last:             # ascending in log time
                     if first is None:
                         first = log_time
                     last, tied = log_time, 0
@@ -201,39 +194,6 @@ class _RosbagsFile:
             yield from self._rest(f"{type(exc).__name__}: {exc}", last, tied, wanted, report)
         finally:
             _saw(report, first, last)
-
-    def _ahead(self, conns: list, wanted: Optional[set[str]],
-               report: ReadReport) -> Iterator[Message]:
-        """Read in a child process (:mod:`mos_monitor.readahead`), handed over in batches."""
-        counts = report.messages
-        first, last, tied = None, -1, 0
-        error = "the reading process ended unexpectedly"
-        try:
-            for item in readahead.read(self.path, [c.id for c in conns]):
-                if isinstance(item, readahead.End):
-                    error = item.error
-                    break
-                batch, batch_counts = item
-                if not batch:
-                    continue
-                if first is None:
-                    first = batch[0][2]
-                rest = iter(batch)
-                try:
-                    yield from rest
-                except GeneratorExit:            # the consumer stops inside this batch
-                    left = operator.length_hint(rest)
-                    for topic, n in readahead.yielded(batch, left).items():
-                        counts[topic] += n
-                    last = batch[len(batch) - left - 1][2]
-                    raise
-                for topic, n in batch_counts.items():
-                    counts[topic] += n
-                last, tied = readahead.last_and_tied(batch, last, tied)
-        finally:
-            _saw(report, first, last if first is not None else None)
-        if error:
-            yield from self._rest(error, last, tied, wanted, report)
 
     def _rest(self, error: str, last: int, tied: int, wanted: Optional[set[str]],
               report: ReadReport) -> Iterator[Message]:
@@ -250,6 +210,33 @@ class _RosbagsFile:
 
     def close(self) -> None:
         self.reader.close()
+
+
+def _rosbags_messages(reader: Reader, conns: list,
+                      verdict: Optional[mcapcheck.Verdict]) -> Iterator[tuple]:
+    """Read ``conns`` with rosbags, in log-time order (equal log times in file order).
+
+    ``Reader.messages`` merges the chunks of an MCAP by time, parsing each message into
+    several objects (~4 us a message). When the check found that each chunk's messages come at
+    or after the previous chunk's, the same order is rosbags' sequential reader
+    (``messages_scan``, what it uses for unindexed files, ~1.3 us), each chunk sorted by log
+    time as ``Reader.messages`` sorts it; test_bagread_shapes holds the two equal.
+    """
+    scan = getattr(reader.storage, "messages_scan", None)
+    if verdict is None or verdict.succession is None or scan is None:
+        return reader.messages(connections=conns)
+    ids = {c.id for c in conns}
+    return _chunkwise(scan(conns), [sum(n for cid, n in chunk.items() if cid in ids)
+                                    for chunk in verdict.succession])
+
+
+def _chunkwise(messages: Iterator[tuple], sizes: list[int]) -> Iterator[tuple]:
+    """Sort ``messages`` by log time in runs of ``sizes`` (the chunks), keeping ties in order."""
+    for size in sizes:
+        run = list(itertools.islice(messages, size))
+        run.sort(key=operator.itemgetter(1))
+        yield from run
+    yield from messages
 
 
 def _agree(conns: list, verdict: mcapcheck.Verdict) -> None:

@@ -273,11 +273,3 @@ def mcap_layout():
         return out
 
     return layout
-
-
-@pytest.fixture(params=["in process", "read ahead"])
-def read_mode(request, monkeypatch) -> str:
-    """Read bags in the test's process, or ahead in a child process (mos_monitor.readahead)."""
-    from mos_monitor import readahead
-    monkeypatch.setattr(readahead, "available", lambda: request.param == "read ahead")
-    return request.param

@@ -75,7 +75,7 @@ def rosbags_read(path: Path):
 
 @pytest.mark.parametrize("shape", list(SHAPES))
 def test_every_message_in_log_time_order_and_complete(shape, writers, sample_messages,
-                                                      tmp_path, read_mode):
+                                                      tmp_path):
     write, rosbags_reads = SHAPES[shape]
     path = write(writers, tmp_path / "trial", sample_messages)
     got, report, topics = read_all(path)
@@ -162,10 +162,8 @@ def test_a_bare_mcap_under_another_name(writers, sample_messages, tmp_path):
     assert got == sample_messages and report.complete
 
 
-def test_stopping_early_counts_what_was_taken_and_ends_the_reader(writers, sample_messages,
-                                                                  tmp_path, read_mode):
-    import multiprocessing
-    bag = writers.rosbag2(tmp_path / "trial", sample_messages * 1)
+def test_stopping_early_counts_what_was_taken(writers, sample_messages, tmp_path):
+    bag = writers.rosbag2(tmp_path / "trial", sample_messages)
     with open_bag(bag) as b:
         messages = b.messages()
         taken = [next(messages) for _ in range(1000)]
@@ -173,4 +171,16 @@ def test_stopping_early_counts_what_was_taken_and_ends_the_reader(writers, sampl
         counts = dict(b.report.messages)
         assert b.report.last_ns == taken[-1][2]
     assert counts == {t: sum(m[0] == t for m in taken) for t in counts}
-    assert not [p for p in multiprocessing.active_children() if p.name == "mos-bag-reader"]
+
+
+def test_chunks_that_overlap_in_time_are_merged_as_rosbags_merges_them(writers, sample_messages,
+                                                                       tmp_path):
+    """A recorder that writes one topic late: its chunks overlap the others' in time."""
+    from mos_monitor import mcapcheck
+    late = [m for m in sample_messages if m[0] == "/platform"]
+    rest = [m for m in sample_messages if m[0] != "/platform"]
+    path = writers.mcap(tmp_path / "late.mcap", rest + late, chunk_size=32 * 1024)
+    assert mcapcheck.check(path).succession is None
+    got, report, _ = read_all(path)
+    assert got == rosbags_read(path) == sorted(rest + late, key=lambda m: m[2])
+    assert report.complete and report.mode == "indexed"

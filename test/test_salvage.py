@@ -215,7 +215,7 @@ def chunk_messages(chunk: Chunk, channels: dict[int, str]) -> list:
 
 @pytest.mark.parametrize("which", ["first", "middle"])
 def test_a_bad_chunk_crc_loses_that_chunk_only(write_mcap, sample_messages, mcap_layout,
-                                               tmp_path, which, read_mode):
+                                               tmp_path, which):
     path = write_mcap(tmp_path / "trial.mcap", sample_messages, compression="",
                       chunk_size=48 * 1024)
     chunks = [(pos, r) for pos, r in mcap_layout(path) if isinstance(r, Chunk)]
@@ -236,7 +236,7 @@ def test_a_bad_chunk_crc_loses_that_chunk_only(write_mcap, sample_messages, mcap
         assert report.mode == "indexed" and any("rosbags stopped" in n for n in report.notes)
 
 
-def test_a_wrong_crc_in_a_zstd_chunk(healthy, layout, tmp_path, sample_messages, read_mode):
+def test_a_wrong_crc_in_a_zstd_chunk(healthy, layout, tmp_path, sample_messages):
     chunks = [(pos, r) for pos, r in layout if isinstance(r, Chunk)]
     pos, _ = chunks[len(chunks) // 2]
     bad = damaged(healthy, tmp_path, {pos + 9 + 24: 0x01})          # the chunk's CRC field
@@ -250,6 +250,7 @@ def test_the_check(healthy, write_mcap, sample_messages, tmp_path):
     assert verdict.trusted and not verdict.reason and not verdict.damaged
     assert sum(verdict.counts.values()) == len(sample_messages)
     assert verdict.span == (sample_messages[0][2], sample_messages[-1][2])
+    assert sum(n for chunk in verdict.succession for n in chunk.values()) == len(sample_messages)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(healthy.read_bytes()[:-100])
     assert not mcapcheck.check(cut).trusted and mcapcheck.check(cut).damaged
