@@ -17,6 +17,7 @@ import itertools
 import operator
 import os
 import tempfile
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Optional, Protocol
@@ -176,11 +177,22 @@ class _RosbagsFile:
     def messages(self, wanted: Optional[set[str]], report: ReadReport) -> Iterator[Message]:
         conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
         if not conns:
-            return
-        counts = report.messages
+            return iter(())
+        scan = getattr(self.reader.storage, "messages_scan", None)
+        if self.verdict is None or self.verdict.succession is None or scan is None:
+            return self._merged(conns, wanted, report)
+        ids = {c.id for c in conns}
+        sizes = [sum(n for cid, n in chunk.items() if cid in ids)
+                 for chunk in self.verdict.succession]
+        return self._chunkwise(scan(conns), sizes, wanted, report)
+
+    def _merged(self, conns: list, wanted: Optional[set[str]],
+                report: ReadReport) -> Iterator[Message]:
+        """Read with ``Reader.messages``, which merges the chunks by log time."""
+        counts: Counter = Counter()
         first, last, tied = None, -1, 0
         try:
-            for conn, log_time, raw in _rosbags_messages(self.reader, conns, self.verdict):
+            for conn, log_time, raw in self.reader.messages(connections=conns):
                 counts[conn.topic] += 1
                 if log_time != last:             # ascending in log time
                     if first is None:
@@ -189,11 +201,81 @@ class _RosbagsFile:
                 tied += 1
                 yield conn.topic, conn.msgtype, log_time, raw
         except Exception as exc:  # rosbags stops at a chunk it cannot decode
-            _saw(report, first, last)
-            first = None
+            self._done(report, counts, first, last)
+            counts, first = Counter(), None
             yield from self._rest(f"{type(exc).__name__}: {exc}", last, tied, wanted, report)
+        else:
+            self._check(counts, wanted, report)
         finally:
-            _saw(report, first, last)
+            self._done(report, counts, first, last)
+
+    def _chunkwise(self, scan: Iterator[tuple], sizes: list[int], wanted: Optional[set[str]],
+                   report: ReadReport) -> Iterator[Message]:
+        """Read front to back with rosbags' sequential reader, each chunk sorted by log time.
+
+        ``Reader.messages`` merges the chunks by time, parsing each message into several
+        objects (~4 us a message). Where :func:`mcapcheck.check` found that each chunk's
+        messages come at or after the previous chunk's, that order is the file's, chunk by
+        chunk: rosbags' ``messages_scan`` (what it reads unindexed files with, ~1.3 us) and a
+        stable sort per chunk, as ``Reader.messages`` sorts each chunk, give the same sequence
+        (test_bagread_shapes holds the two equal). Messages are counted a chunk at a time.
+        """
+        counts: Counter = Counter()
+        first, last, tied = None, -1, 0
+        try:
+            for size in sizes + [-1]:
+                run = list(itertools.islice(scan, size) if size >= 0 else scan)
+                if not run:
+                    continue
+                run.sort(key=operator.itemgetter(1))
+                out = [(c.topic, c.msgtype, t, raw) for c, t, raw in run]
+                if first is None:
+                    first = out[0][2]
+                rest = iter(out)
+                try:
+                    yield from rest
+                except GeneratorExit:            # the consumer stops inside this chunk
+                    taken = len(out) - operator.length_hint(rest)
+                    counts.update(map(operator.itemgetter(0), out[:taken]))
+                    last = out[taken - 1][2]
+                    raise
+                counts.update(map(operator.itemgetter(0), out))
+                last, tied = _last_and_tied(out, last, tied)
+        except Exception as exc:  # rosbags stops at a chunk it cannot decode
+            self._done(report, counts, first, last)
+            counts, first = Counter(), None
+            yield from self._rest(f"{type(exc).__name__}: {exc}", last, tied, wanted, report)
+        else:
+            self._check(counts, wanted, report)
+        finally:
+            self._done(report, counts, first, last)
+
+    @staticmethod
+    def _done(report: ReadReport, counts: Counter, first: Optional[int],
+              last: Optional[int]) -> None:
+        """Enter in the report the messages read (per topic) and their log-time span."""
+        for topic, n in counts.items():
+            report.messages[topic] += n
+        counts.clear()
+        _saw(report, first, last)
+
+    def _check(self, counts: Counter, wanted: Optional[set[str]], report: ReadReport) -> None:
+        """Find out where messages went if rosbags gave fewer than the file's index lists.
+
+        rosbags skips a record inside a chunk that it cannot parse; a survey finds the chunk.
+        """
+        short = {}
+        for topic, _, _, n in self.channels:
+            if wanted is None or topic in wanted:
+                short[topic] = short.get(topic, 0) + n
+        short = {t: n for t, n in short.items() if counts[t] < n}
+        if not short:
+            return
+        if self.verdict is not None:
+            report.losses.extend(
+                salvage.survey(self.path, self.name, self.verdict.channels).losses)
+        report.problems.extend(f"{self.name}: {t}: read {counts[t]} messages, its index lists "
+                               f"{n}" for t, n in sorted(short.items()))
 
     def _rest(self, error: str, last: int, tied: int, wanted: Optional[set[str]],
               report: ReadReport) -> Iterator[Message]:
@@ -212,33 +294,6 @@ class _RosbagsFile:
         self.reader.close()
 
 
-def _rosbags_messages(reader: Reader, conns: list,
-                      verdict: Optional[mcapcheck.Verdict]) -> Iterator[tuple]:
-    """Read ``conns`` with rosbags, in log-time order (equal log times in file order).
-
-    ``Reader.messages`` merges the chunks of an MCAP by time, parsing each message into
-    several objects (~4 us a message). When the check found that each chunk's messages come at
-    or after the previous chunk's, the same order is rosbags' sequential reader
-    (``messages_scan``, what it uses for unindexed files, ~1.3 us), each chunk sorted by log
-    time as ``Reader.messages`` sorts it; test_bagread_shapes holds the two equal.
-    """
-    scan = getattr(reader.storage, "messages_scan", None)
-    if verdict is None or verdict.succession is None or scan is None:
-        return reader.messages(connections=conns)
-    ids = {c.id for c in conns}
-    return _chunkwise(scan(conns), [sum(n for cid, n in chunk.items() if cid in ids)
-                                    for chunk in verdict.succession])
-
-
-def _chunkwise(messages: Iterator[tuple], sizes: list[int]) -> Iterator[tuple]:
-    """Sort ``messages`` by log time in runs of ``sizes`` (the chunks), keeping ties in order."""
-    for size in sizes:
-        run = list(itertools.islice(messages, size))
-        run.sort(key=operator.itemgetter(1))
-        yield from run
-    yield from messages
-
-
 def _agree(conns: list, verdict: mcapcheck.Verdict) -> None:
     """Raise ValueError unless rosbags' connections are the checked summary's channels."""
     by_id = {c.id: c for c in conns}
@@ -252,6 +307,19 @@ def _agree(conns: list, verdict: mcapcheck.Verdict) -> None:
             raise ValueError(f"rosbags reads channel {cid} as {conn.topic} ({conn.msgtype}, "
                              f"{conn.msgcount} messages), the summary says {channel.topic} "
                              f"({channel.msgtype}, {count} messages)")
+
+
+def _last_and_tied(messages: list[Message], last: int, tied: int) -> tuple[int, int]:
+    """Return the log time of the last message so far, and how many messages have it.
+
+    ``last`` and ``tied`` are those before ``messages`` (ascending in log time).
+    """
+    end = messages[-1][2]
+    k = len(messages)
+    while k and messages[k - 1][2] == end:
+        k -= 1
+    run = len(messages) - k
+    return end, run + tied if k == 0 and end == last else run
 
 
 def _salvaged(path: Path, found: salvage.Survey, wanted: Optional[set[str]], report: ReadReport,
@@ -370,10 +438,11 @@ class Bag:
                 info.count = (info.count or 0) + count
 
     def messages(self, topics: Optional[Iterable[str]] = None) -> Iterator[Message]:
-        """Yield ``(topic, msgtype, log_time_ns, raw)`` for the chosen topics (default: all).
+        """Return the messages ``(topic, msgtype, log_time_ns, raw)`` on the chosen topics.
 
-        In ascending log time; equal log times in file order; messages that a file holds outside
-        chunks, in the order it holds them. The report is reset and filled as it runs.
+        All topics by default. In ascending log time; equal log times in file order; messages
+        that a file holds outside chunks, in the order it holds them. The report is reset now
+        and filled as the messages are taken.
         """
         wanted = None if topics is None else set(topics)
         report = self.report
@@ -386,21 +455,10 @@ class Bag:
         if self._inflate:
             streams = [self._inflated(s) for s in streams]
         if len(streams) == 1:
-            merged: Iterator[Message] = streams[0]
-        elif _sequential([s.span for s in self._sources]):
-            merged = itertools.chain(*streams)
-        else:
-            merged = heapq.merge(*streams, key=operator.itemgetter(2))
-        yield from merged
-        short = {t: n for t, n in report.messages.items() if n < report.expected.get(t, n)}
-        if short and report.mode == "indexed" and not report.losses:
-            # rosbags skipped what it could not parse inside a chunk: find out where
-            for source in self._sources:
-                if isinstance(source, _RosbagsFile) and source.mode == "indexed":
-                    report.losses.extend(salvage.survey(source.path, source.name,
-                                                        source.verdict.channels).losses)
-            report.problems.extend(f"{t}: read {n} messages, the index lists "
-                                   f"{report.expected[t]}" for t, n in sorted(short.items()))
+            return streams[0]
+        if _sequential([s.span for s in self._sources]):
+            return itertools.chain(*streams)
+        return heapq.merge(*streams, key=operator.itemgetter(2))
 
     def _inflated(self, source: Iterator[Message]) -> Iterator[Message]:
         """Decompress the payloads that are zstd frames (rosbag2's message compression)."""
