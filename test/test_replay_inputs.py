@@ -55,6 +55,8 @@ def test_every_shape_replays_like_the_original(shape, original, write_rosbag2, w
     code, text = run(bag, tmp_path / "out")
     assert code == 0, text
     assert "salvag" not in text and "damaged" not in text
+    if "no metadata.yaml" in shape:
+        assert "note: " in text and "metadata.yaml" in text, text
     rows, summary = outputs(tmp_path / "out")
     assert rows == original[0]
     assert summary == original[1] and not any("salvaged" in r["note"] for r in summary)
@@ -74,6 +76,8 @@ def test_a_damaged_index_loses_nothing(original, write_mcap, mcap_layout, sample
     code, text = run(path, tmp_path / "out")
     assert code == 0, text
     assert outputs(tmp_path / "out") == original
+    # nothing lost, but the reader's way round the damage is on the console
+    assert "note: " in text and "front to back" in text, text
 
 
 def test_a_bad_chunk_is_salvaged_with_exit_3(write_mcap, mcap_layout, sample_messages, tmp_path):

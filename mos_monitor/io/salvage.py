@@ -11,12 +11,13 @@ import heapq
 import io
 import os
 import struct
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO, Iterator, Optional
 
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Header, McapRecord, Message, Schema
+from mcap.records import Channel, Chunk, Header, McapRecord, Message, MessageIndex, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader, get_chunk_data_stream
 
 __all__ = ["ChannelInfo", "ChunkLoss", "Survey", "Unreadable", "read", "survey"]
@@ -31,7 +32,22 @@ class Unreadable(Exception):
 
 @dataclass
 class ChunkLoss:
-    """A chunk (or part of one) that could not be read."""
+    """A chunk (or part of one) that could not be read.
+
+    Attributes:
+        file: the file's name.
+        offset: byte offset of the chunk record.
+        reason: why it could not be read.
+        start_ns, end_ns: the log times the chunk's header gives for its messages, or None
+            when the header is damaged too.
+        kept: messages of the chunk that were intact and are kept.
+        after_ns: the last log time read before the chunk (in file order), or None: where the
+            loss lies in time when the chunk's header does not say.
+        lost: per topic, the log times of the messages lost with the chunk, as the message
+            index records that follow the chunk list them; None when there are none to tell
+            (cut off, damaged, or a file written without message indexes). Then the chunk may
+            have held messages of any topic.
+    """
 
     file: str
     offset: int
@@ -39,14 +55,34 @@ class ChunkLoss:
     start_ns: Optional[int] = None
     end_ns: Optional[int] = None
     kept: int = 0
+    after_ns: Optional[int] = None
+    lost: Optional[dict[str, tuple[int, ...]]] = None
+
+    @property
+    def time_ns(self) -> Optional[int]:
+        """The earliest log time the lost messages can have (None: before any message)."""
+        return self.start_ns if self.start_ns is not None else self.after_ns
+
+    def may_hold(self, topic: str) -> tuple[int, ...] | None:
+        """Log times of the lost messages on ``topic``; None if the chunk may hold an unknown
+        number of them (no message index tells)."""
+        if self.lost is None:
+            return None
+        return self.lost.get(topic, ())
 
     def describe(self) -> str:
         """Say in one line where the chunk is, which log times it held, why, what was kept."""
         span = ""
         if self.start_ns is not None and self.end_ns is not None:
             span = f", log time {self.start_ns} .. {self.end_ns} ns"
+        elif self.after_ns is not None:
+            span = f", after log time {self.after_ns} ns"
         kept = f"; {self.kept} of its messages kept" if self.kept else ""
-        return f"{self.file}: chunk at byte {self.offset}{span}: {self.reason}{kept}"
+        held = ""
+        if self.lost:
+            held = "; lost " + ", ".join(f"{len(t)} × {topic}" for topic, t in
+                                         sorted(self.lost.items()))
+        return f"{self.file}: chunk at byte {self.offset}{span}: {self.reason}{kept}{held}"
 
 
 @dataclass(frozen=True)
@@ -235,6 +271,10 @@ def survey(path: Path, name: Optional[str] = None,
     declared: dict[int, Channel] = {}
     times: list[int] = []
     run: Optional[_Segment] = None
+    # the message index records after a lost chunk: what it held, by channel id
+    loss: Optional[ChunkLoss] = None
+    index: dict[int, dict[int, list[int]]] = {}          # id(loss) -> channel -> log times
+    lost_kept: dict[int, Counter] = {}                    # id(loss) -> (channel, time) kept
 
     def take(records: list[McapRecord]) -> list[Message]:
         kept = [r for r in records if isinstance(r, Message)]
@@ -271,6 +311,18 @@ def survey(path: Path, name: Optional[str] = None,
                 break
             if opcode in (Opcode.DATA_END, Opcode.FOOTER):
                 break
+            if opcode == Opcode.MESSAGE_INDEX:
+                if loss is not None:
+                    try:
+                        entry = parse_record(HEAD.pack(opcode, length) + f.read(length))
+                    except Exception:
+                        entry = None
+                    if isinstance(entry, MessageIndex):
+                        index.setdefault(id(loss), {})[entry.channel_id] = [
+                            t for t, _ in entry.records]
+                pos += HEAD.size + length
+                continue
+            loss = None
             if opcode == Opcode.MESSAGE:
                 try:
                     message = parse_record(HEAD.pack(opcode, length) + f.read(length))
@@ -294,9 +346,12 @@ def survey(path: Path, name: Optional[str] = None,
                 if kept:
                     out.segments.append(_Segment(pos, min(m.log_time for m in kept)))
                 if why:
-                    out.losses.append(ChunkLoss(
+                    loss = ChunkLoss(
                         out.file, pos, why, chunk.message_start_time if chunk else None,
-                        chunk.message_end_time if chunk else None, kept=len(kept)))
+                        chunk.message_end_time if chunk else None, kept=len(kept),
+                        after_ns=max(times) if times else None)
+                    out.losses.append(loss)
+                    lost_kept[id(loss)] = Counter((m.channel_id, m.log_time) for m in kept)
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
                 try:
                     take([parse_record(HEAD.pack(opcode, length) + f.read(length))])
@@ -312,7 +367,28 @@ def survey(path: Path, name: Optional[str] = None,
         out.problems.append(f"{out.file}: {undeclared} messages on undeclared channels "
                             "(skipped)")
     out.counts = {cid: n for cid, n in out.counts.items() if cid in out.channels}
+    for lost in out.losses:
+        if id(lost) in index:
+            lost.lost = _lost_messages(index[id(lost)], lost_kept[id(lost)], out.channels)
     out.span = (min(times), max(times)) if times else None
+    return out
+
+
+def _lost_messages(index: dict[int, list[int]], kept: Counter,
+                   channels: dict[int, ChannelInfo]) -> dict[str, tuple[int, ...]]:
+    """Per topic, the log times a lost chunk's message index lists and that were not kept."""
+    out: dict[str, tuple[int, ...]] = {}
+    for cid, times in index.items():
+        left = Counter(kept)
+        lost = []
+        for t in sorted(times):
+            if left[(cid, t)]:
+                left[(cid, t)] -= 1
+            else:
+                lost.append(t)
+        if lost:
+            topic = channels[cid].topic if cid in channels else f"(channel {cid})"
+            out[topic] = tuple(lost)
     return out
 
 

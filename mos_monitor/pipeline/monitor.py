@@ -231,6 +231,21 @@ class Monitor:
         self.onset = (self._watch(self._armed)
                       if self._onset_from_platform and self._armed is not None else None)
 
+    def end_trial(self) -> None:
+        """End the trial in force without beginning another (a trigger may have been lost).
+
+        Samples that arrive afterwards belong to no trial (static BoS, no trial time) until
+        the next trigger: after a damaged part of a recording that may have held a trigger,
+        they must not be computed under the previous trial's schedule. Samples already
+        waiting for their platform partner keep the trial they arrived in. With
+        ``onset.source: platform`` the armed profile's onset is watched for again.
+        """
+        self.trial = self._new_trial()
+        self._trial_evaluator = self._evaluator
+        self._rewatch_ns = None
+        self.onset = (self._watch(self._armed)
+                      if self._onset_from_platform and self._armed is not None else None)
+
     def on_platform(self, stamp_ns: int, frame_id: str, position: Vector3, velocity: Vector3,
                     recv_ns: Optional[int] = None) -> bool:
         """One platform sample (lab frame, m and m/s), received at ``recv_ns`` (default: its

@@ -178,6 +178,8 @@ def _replay(job: Job, result: BagResult) -> None:
             for topic, n in bad.items():
                 result.lines.append(f"  {topic}: {n} message{'s' if n != 1 else ''} could not "
                                     "be decoded (skipped)")
+        else:       # irregular but nothing lost (no metadata.yaml, a damaged index): say so
+            result.lines.extend(f"  note: {text}" for text in report.notes)
         if result.computed == 0:
             for w in writers:
                 w.abort()

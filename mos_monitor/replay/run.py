@@ -18,6 +18,7 @@ from ..pipeline.outputs import Layout
 from ..pipeline.settings import MonitorSettings
 from .summary import TrialResult, TrialTracker, format_table, write_csv
 from ..io.atomic import AtomicFile
+from ..io.bagread import ChunkLoss
 from ..io.csvout import CsvSink
 from ..io.outbag import OutputBag
 from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
@@ -98,6 +99,10 @@ class _Run:
         self.results: list[TrialResult] = []
         self.samples = self.computed = 0
         self.undecodable: dict[str, int] = collections.Counter()
+        # triggers that a damaged part of the recording held, or may have held (see _losses)
+        self.losses_seen = 0
+        self.lost_triggers: list[tuple[int, Optional[int], ChunkLoss]] = []
+        self.numbering_uncertain = ""
 
     # -- trials ---------------------------------------------------------------------------------
 
@@ -125,6 +130,8 @@ class _Run:
             if idle:
                 note = (f"the profile moves the {' and '.join(idle)} axis, which is not enabled "
                         "(axes.enabled): its margins are not computed")
+        if self.numbering_uncertain:
+            note = "; ".join(filter(None, (note, self.numbering_uncertain)))
         tracker = TrialTracker(self.job.stem, self.count, start, trial.profile, self.primary,
                                note, self.min_index, self.step_index)
         for s in self.steps:
@@ -156,6 +163,52 @@ class _Run:
             running[0].wait()
         out.draw(fig, res, self.job.stem)
         self.figures.append(out)
+
+    # -- triggers in damaged parts of the recording ------------------------------------------
+
+    def _losses(self, report, trigger_topic: str) -> None:
+        """Take in the chunks the reader lost since the last call: each trigger they held (or
+        may have held) is an event at its log time (see :meth:`_trigger_lost`)."""
+        new = report.losses[self.losses_seen:]
+        self.losses_seen = len(report.losses)
+        for loss in new:
+            times = loss.may_hold(trigger_topic)
+            if times is None:
+                self.lost_triggers.append((loss.time_ns or 0, None, loss))
+            else:
+                self.lost_triggers.extend((t, t, loss) for t in times)
+        self.lost_triggers.sort(key=lambda e: (e[0], e[1] is None))
+
+    def _trigger_lost(self, stamp: Optional[int], loss: ChunkLoss) -> None:
+        """A trigger of the recording was lost at this point (``stamp`` its log time), or may
+        have been (``stamp`` None: the chunk's message index is lost too).
+
+        The samples after it belong to no trial until the next trigger, never to the trial
+        before. A trigger known to be lost keeps its trial number, with a row that says so;
+        after a chunk that may have held triggers, the numbers of later trials are uncertain.
+        """
+        self.monitor.end_trial()
+        self._check_trial()
+        where = f"chunk at byte {loss.offset} of {loss.file}"
+        if stamp is None:
+            self.numbering_uncertain = (
+                f"numbered after a damaged {where}, which may have held triggers: the "
+                "recording's trial number may be higher")
+            at = f" (log time {loss.time_ns} ns)" if loss.time_ns is not None else ""
+            self.lines.append(
+                f"  a damaged {where}{at} may have held triggers: samples after it belong to no "
+                "trial until the next trigger; later trial numbers may be lower than the "
+                "recording's")
+            return
+        self.count += 1
+        note = (f"trigger lost with a damaged {where} (log time {stamp} ns): its samples are "
+                "computed with no trial (static BoS)")
+        tracker = TrialTracker(self.job.stem, self.count, stamp, None, self.primary, note,
+                               self.min_index, self.step_index)
+        result = tracker.finish()
+        result.profile = "(trigger lost)"
+        self.results.append(result)
+        self.lines.append(f"  trial {self.count} missing: {note}")
 
     # -- samples --------------------------------------------------------------------------------
 
@@ -219,7 +272,13 @@ class _Run:
         figure_on = self.figure_on
         ring_platform = self.ring_platform
         profile_override = self.job.profile
+        report, trigger_topic, lost = bag.report, topics["trial_start"], self.lost_triggers
         for topic, _msgtype, log_time, raw in bag.messages(read):
+            if len(report.losses) != self.losses_seen:
+                self._losses(report, trigger_topic)
+            while lost and lost[0][0] <= log_time:
+                _, stamp, loss = lost.pop(0)
+                self._trigger_lost(stamp, loss)
             if copy is not None and topic in copy_set:
                 copy(topic, log_time, raw)
             kind = kinds.get(topic)
@@ -292,9 +351,15 @@ class _Run:
                 if self.open:
                     self.open[-1].tracker.observe_step(stamp)
         monitor.flush()                       # nothing waiting is lost at the end of the bag
+        self._losses(report, trigger_topic)
+        while lost:                           # lost after the last message that was read
+            _, stamp, loss = lost.pop(0)
+            self._trigger_lost(stamp, loss)
         self._check_trial()
         while self.open:
             self._finish(self.open.pop(0))
+        # in trial order: a lost trigger's row is made while the trial before it is still open
+        self.results.sort(key=lambda r: r.trial)
         self.flush_batch()
         for fig in self.figures:
             fig.wait()
