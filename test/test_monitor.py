@@ -574,3 +574,34 @@ def test_faults_found_by_a_driver_are_counted_as_input():
     assert m.faults["input_wrong_type"].last_detail.startswith("geometry_msgs")
     with pytest.raises(KeyError, match="unknown fault 'com_typo'"):
         m.input_fault("com_typo")
+
+
+def test_end_trial_leaves_later_samples_without_a_trial_and_keeps_waiting_ones():
+    m = make(**{"profile": "large_backward"})
+    feed_platform(m, BASE)
+    assert m.on_trial_start(BASE + 10 * MS)
+    first = m.trial
+    m.on_com(BASE + 20 * MS, "world", (0.02, 0, 0.9), (0.0, 0, 0), BASE + 20 * MS)
+    assert m.waiting == 1                          # waits for its platform partner
+    m.end_trial()                                  # a trigger may have been lost here
+    late = com(m, BASE + 30 * MS, "world", (0.02, 0, 0.9), (0.0, 0, 0))
+    waited = next(s for s in m.out if s.stamp_ns == BASE + 20 * MS)
+    assert waited.trial is first and waited.t_trial == pytest.approx(0.010)
+    assert late.trial is not first and late.t_trial is None
+    assert late.trial.start_ns is None and late.trial.number > first.number
+    # static BoS: every model's margin is Hof's
+    assert late.margins[1].min == late.margins[0].min == late.margins[2].min
+    assert m.on_trial_start(BASE + 40 * MS)        # the next trigger begins a trial again
+    assert m.trial.start_ns == BASE + 40 * MS
+
+
+def test_end_trial_in_platform_mode_watches_for_the_armed_profile_again():
+    m = make(**{"onset.source": "platform", "profile": "large_backward"})
+    found = drive_platform(m, [BASE + 1000 * MS], BASE + 5000 * MS)
+    assert len(found) == 1
+    m.end_trial()
+    assert m.trial.start_ns is None and m.awaiting_onset
+    start = BASE + 11_000 * MS
+    for t in range(BASE + 5000 * MS, BASE + 16_000 * MS, 10 * MS):
+        m.on_platform(t, "world", (0, 0, 0), (platform_speed((t - start) * 1e-9), 0, 0))
+    assert m.trial.start_ns is not None and abs(m.trial.start_ns - start) <= 10 * MS
