@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import gc
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
@@ -516,6 +517,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   file=sys.stderr)
             return EXIT_CONFIG
         context = node.context
+        # Everything made so far (rclpy, numpy, the node) lives as long as the process: out of
+        # the garbage collector's sight, so that its full collections, which would walk all of
+        # it, cost the per-sample path no millisecond pauses (docs/performance.md).
+        gc.collect()
+        gc.freeze()
         try:
             spin_until_stopped(node, stop, options.executor)
             node.flush()
