@@ -1,6 +1,6 @@
 """Benchmark of the model core: the per-sample path and the vectorized path.
 
-Run:  /work/.venv/bin/python bench/bench_core.py  [--samples N] [--repeats R]
+Run:  ./mos python bench/bench_core.py  [--samples N] [--repeats R]
 
 What is measured (and what one "sample" is):
 

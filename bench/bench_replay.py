@@ -1,7 +1,7 @@
 """Benchmark of the bag replay: CoM samples per second against a plain rosbags reader.
 
-Run:  /work/.venv/bin/python bench/bench_replay.py [--repeat-trials N] [--repeats R]
-                                                  [--bag BAG] [--profile] [--no-rss]
+Run:  ./mos python bench/bench_replay.py [--repeat-trials N] [--repeats R]
+                                         [--bag BAG] [--profile] [--no-rss]
 
 What is measured, in one process and one run (best of R, the two alternating):
 

@@ -1,6 +1,6 @@
 # Parameters of the mos_monitor node (and of `replay`, which reads the same file).
 # Start with:  ros2 run mos_monitor mos_monitor --ros-args --params-file <this file>
-# Every parameter, its unit and range: README "Parameters", or `ros2 param describe`.
+# Every parameter, its unit and range: docs/node.md "Parameters", or `ros2 param describe`.
 # The section applies to node /mos_monitor only: renamed (-r __node:=NAME) or in a namespace
 # (-r __ns:=/lab), the node needs a section of its new name (or /**:); else it stops, saying so.
 mos_monitor:

@@ -176,7 +176,7 @@ def _same(name: str) -> str:
 
 def output_messages(settings: MonitorSettings, layout: Layout,
                     topic: Callable[[str], str] = _same) -> list[OutMsg]:
-    """The node's publications for one sample, in publishing order (README, "The live node").
+    """The node's publications for one sample, in publishing order (docs/node.md, "Outputs").
 
     Args:
         settings: which axes and models, and the static bounds of a disabled axis.
