@@ -16,10 +16,10 @@ The bag is ``bags/small_backward`` tiled N times (default 100) with zstd chunks,
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 import tempfile
 import time
-from pathlib import Path
 from typing import Callable
 
 REPO = Path(__file__).resolve().parents[1]

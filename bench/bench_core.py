@@ -24,17 +24,19 @@ whatever the result (timings depend on the machine, they are not a test).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mos_monitor.model import (
-    AxisSchedule, Bounds, MarginEvaluator, MODELS, PerturbationProfile, Pulse, Subject, all_constants, axis_margins,
-)  # noqa: E402
+# after the sys.path insert that makes the checkout importable, hence E402
+from mos_monitor.model import (  # noqa: E402
+    all_constants, axis_margins, AxisSchedule, Bounds, MarginEvaluator, MODELS,
+    PerturbationProfile, Pulse, Subject,
+)
 
 PER_SAMPLE_TARGET_US = 20.0
 VECTOR_TARGET_PER_S = 5.0e6

@@ -23,22 +23,23 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import platform
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+# after the sys.path insert that makes the checkout importable, hence E402
 from mos_monitor.fsr import grid  # noqa: E402
 from mos_monitor.fsr.ocp import ACCURATE, FIRST_ORDER, FsrSolver  # noqa: E402
-from mos_monitor.model import MODELS, load_profiles  # noqa: E402
 from mos_monitor.model import fsr  # noqa: E402
-from mos_monitor.pipeline.settings import (
+from mos_monitor.model import load_profiles, MODELS  # noqa: E402
+from mos_monitor.pipeline.settings import (  # noqa: E402
     build_settings, package_config_dir, static_bounds,
-)  # noqa: E402
+)
 
 CONDITIONS = ("sim_i", "sim_ii", "sim_iii")
 

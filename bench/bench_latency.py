@@ -35,8 +35,10 @@ Exit code 0 whatever the figures (they depend on the machine; this is not a test
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, dataclass
 import json
 import os
+from pathlib import Path
 import random
 import signal
 import statistics
@@ -44,8 +46,6 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass
-from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = Path(sys.prefix) / "bin" / "python"

@@ -33,6 +33,7 @@ import argparse
 import cProfile
 import io
 import os
+from pathlib import Path
 import pstats
 import shutil
 import struct
@@ -40,14 +41,13 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from rosbags.typesys import get_typestore, Stores  # noqa: E402
 
 from mos_monitor import replay  # noqa: E402
 from mos_monitor.io.bagread import open_bag  # noqa: E402

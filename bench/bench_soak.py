@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import random
 import sys
 import threading
 import time
-from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

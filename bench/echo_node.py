@@ -14,20 +14,20 @@ nothing else.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from mos_monitor.ros import rosconfig  # noqa: E402
-from mos_monitor.ros.executor import StopFlag, spin_until_stopped  # noqa: E402
+from mos_monitor.ros.executor import spin_until_stopped, StopFlag  # noqa: E402
 from mos_monitor.ros.node import input_qos, program_options  # noqa: E402
 
 BACKWARD_BOUND = -0.06

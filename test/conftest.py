@@ -9,9 +9,9 @@ crossed between two processes on the default domain).
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import random
 import sys
-from pathlib import Path
 
 import pytest
 

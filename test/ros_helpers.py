@@ -16,15 +16,15 @@ give it a few ms, then the CoM sample of the same stamp).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import functools
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 REPO = Path(__file__).resolve().parents[1]

@@ -3,17 +3,16 @@ damage is reported with offsets; inputs are only read."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
+import shutil
 
-import pytest
 from mcap.reader import NonSeekingReader
+import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from mos_monitor.io import cdr
 from mos_monitor.io.bagread import BagError, discover_bags, open_bag
-
-from test_replay_bags import TS, mcap_file, sha256, write_trial_bag
+from test_replay_bags import mcap_file, sha256, TS, write_trial_bag
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,8 @@ message, in log-time order, equal to what went in and to what rosbags reads; nev
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
+import shutil
 
 import pytest
 from rosbags.rosbag2 import Reader

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import struct
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from rosbags.typesys import get_typestore, Stores
 
 from mos_monitor.io import cdr
-
-from rosbags.typesys import Stores, get_typestore
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

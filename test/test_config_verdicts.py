@@ -12,23 +12,23 @@ replay by :func:`mos_monitor.replay.parse_args` with ``configuration``, and by
 
 from __future__ import annotations
 
-import io
-import signal
 from dataclasses import dataclass
 from dataclasses import field as default
+import io
 from pathlib import Path
+import signal
 from typing import Any, Optional
 
 import pytest
 
 pytest.importorskip("rclpy")
 
+from mos_monitor import replay  # noqa: E402
+from mos_monitor.model import ConfigurationError  # noqa: E402
 from mos_monitor.replay import cli as replay_cli  # noqa: E402
 from mos_monitor.ros import node as node_module  # noqa: E402
-from mos_monitor import replay  # noqa: E402
 from mos_monitor.ros import rosconfig  # noqa: E402
-from mos_monitor.model import ConfigurationError  # noqa: E402
-from ros_helpers import REPO, NodeProcess  # noqa: E402
+from ros_helpers import NodeProcess, REPO  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

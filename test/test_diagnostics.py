@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from mos_monitor.pipeline import diagnostics as diag
 from mos_monitor.model import MODELS
+from mos_monitor.pipeline import diagnostics as diag
 from mos_monitor.pipeline.monitor import FAULTS, Monitor
 from mos_monitor.pipeline.settings import build_settings
 

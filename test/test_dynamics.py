@@ -23,7 +23,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from mos_monitor.model import (
-    G, AxisSchedule, PendulumConstants, Subject, all_constants, com_trajectory, load_profiles, pulses_from_pairs,
+    all_constants, AxisSchedule, com_trajectory, G, load_profiles, PendulumConstants,
+    pulses_from_pairs, Subject,
 )
 
 RTOL, ATOL = 1e-10, 1e-12

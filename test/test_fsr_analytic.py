@@ -10,13 +10,14 @@ from __future__ import annotations
 import doctest
 import math
 
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from mos_monitor.model import (
-    MODELS, AxisSchedule, Bounds, PendulumConstants, Pulse, SampledWaveform, Subject, axis_margins, pulses_from_pairs,
+    axis_margins, AxisSchedule, Bounds, MODELS, PendulumConstants, Pulse, pulses_from_pairs,
+    SampledWaveform, Subject,
 )
 from mos_monitor.model import fsr
 

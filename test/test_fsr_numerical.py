@@ -16,7 +16,7 @@ from mos_monitor.fsr import grid, ocp
 from mos_monitor.fsr.ocp import ACCURATE, FIRST_ORDER, FsrSolver, Transcription
 from mos_monitor.fsr.threshold import solver_threshold
 from mos_monitor.model import (
-    G, AxisSchedule, Bounds, PendulumConstants, Subject, load_profiles, pulses_from_pairs,
+    AxisSchedule, Bounds, G, load_profiles, PendulumConstants, pulses_from_pairs, Subject,
 )
 from mos_monitor.model import fsr
 

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from mos_monitor.model import (
-    MODELS, STATIONARY, AxisSchedule, Bounds, ConfigurationError, MarginEvaluator, PendulumConstants, PerturbationProfile, SampledWaveform, Subject, all_constants, axis_margins, bos, pulses_from_pairs, xcom,
+    all_constants, axis_margins, AxisSchedule, bos, Bounds, ConfigurationError, MarginEvaluator,
+    MODELS, PendulumConstants, PerturbationProfile, pulses_from_pairs, SampledWaveform, STATIONARY,
+    Subject, xcom,
 )
 from mos_monitor.model.subject import WINTER_FOOT_LENGTH_PER_HEIGHT
 

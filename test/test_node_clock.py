@@ -8,7 +8,8 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+# after the importorskip: not at the top (E402), nor sortable before pytest (I100)
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402,I100
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -16,7 +17,7 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, write_params,
+    NodeProcess, odometry, parse_diagnostics, TestRos, write_params,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

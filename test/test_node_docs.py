@@ -5,9 +5,9 @@ Regenerate it with:  ./mos python test/test_node_docs.py --write
 
 from __future__ import annotations
 
+from pathlib import Path
 import re
 import sys
-from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:

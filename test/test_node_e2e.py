@@ -21,18 +21,18 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+# after the importorskip: not at the top (E402), nor sortable before pytest (I100)
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402,I100
 from geometry_msgs.msg import PointStamped, PolygonStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Bool, Float64, Header  # noqa: E402
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from mos_monitor.model import MODELS, all_constants, axis_margins  # noqa: E402
+from mos_monitor.model import all_constants, axis_margins, MODELS  # noqa: E402
 from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
 from mos_monitor.pipeline.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, reliable_qos, trigger,
-    write_params,
+    NodeProcess, odometry, parse_diagnostics, reliable_qos, TestRos, trigger, write_params,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

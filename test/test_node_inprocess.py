@@ -15,18 +15,18 @@ rclpy = pytest.importorskip("rclpy")
 
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 
-from mos_monitor.pipeline import diagnostics as diag  # noqa: E402
-from mos_monitor.model import MODELS, ConfigurationError  # noqa: E402
-from mos_monitor.pipeline.monitor import FAULTS, Monitor  # noqa: E402
 from mos_monitor.io import cdr  # noqa: E402
+from mos_monitor.model import ConfigurationError, MODELS  # noqa: E402
+from mos_monitor.pipeline import diagnostics as diag  # noqa: E402
+from mos_monitor.pipeline.monitor import FAULTS, Monitor  # noqa: E402
+from mos_monitor.pipeline.settings import build_settings, PARAMETERS  # noqa: E402
 from mos_monitor.ros.node import MonitorNode, program_options  # noqa: E402
 from mos_monitor.ros.rosconfig import CommandLineError  # noqa: E402
-from mos_monitor.pipeline.settings import PARAMETERS, build_settings  # noqa: E402
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from ros_helpers import trigger, write_params  # noqa: E402
 from ros_helpers import odometry as odometry_msg  # noqa: E402
+from ros_helpers import trigger, write_params  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

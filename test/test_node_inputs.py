@@ -11,14 +11,15 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+# after the importorskip: not at the top (E402), nor sortable before pytest (I100)
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402,I100
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64, Header  # noqa: E402
 
 from ros_helpers import (  # noqa: E402
-    NodeProcess, TestRos, odometry, parse_diagnostics, trigger, write_params,
+    NodeProcess, odometry, parse_diagnostics, TestRos, trigger, write_params,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

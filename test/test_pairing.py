@@ -6,13 +6,13 @@ from __future__ import annotations
 import math
 import random
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from mos_monitor.pipeline.monitor import MAX_WAITING, Monitor
 from mos_monitor.pipeline.pairing import (
-    EXACT, EXTRAPOLATED, INTERPOLATED, MISSING, STALE, PlatformTrack,
+    EXACT, EXTRAPOLATED, INTERPOLATED, MISSING, PlatformTrack, STALE,
 )
 from mos_monitor.pipeline.settings import build_settings
 from mos_monitor.pipeline.stamps import StampGuard, Verdict

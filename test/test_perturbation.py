@@ -16,7 +16,8 @@ import pytest
 from scipy import integrate
 
 from mos_monitor.model import (
-    AXES, STATIONARY, AxisSchedule, CompiledSchedule, ConfigurationError, PerturbationProfile, Pulse, SampledWaveform, pulses_from_pairs,
+    AXES, AxisSchedule, CompiledSchedule, ConfigurationError, PerturbationProfile, Pulse,
+    pulses_from_pairs, SampledWaveform, STATIONARY,
 )
 
 OMEGA = 3.0  # a round Ω (1/s) for the hand-worked cases; a 1.75 m adult has ω ≈ 2.92

@@ -14,16 +14,14 @@ from __future__ import annotations
 import csv
 import io
 import math
+from pathlib import Path
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ros_helpers import (
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, reliable_qos,
-)
+from ros_helpers import node_env, NodeProcess, reliable_qos, REPO, TestRos, VENV_PYTHON
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

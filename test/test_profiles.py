@@ -7,12 +7,12 @@ equal durations and p2 = −p1, so the deceleration pulse is [Af, Af + (Af − A
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
+import textwrap
 
 import pytest
 
-from mos_monitor.model import ConfigurationError, Pulse, load_profiles, parse_profiles
+from mos_monitor.model import ConfigurationError, load_profiles, parse_profiles, Pulse
 from mos_monitor.model.profiles_check import main as profiles_check
 
 #: name: (p1, A0, Af, Df) of Table 3, with D0 = Af and p2 = −p1.

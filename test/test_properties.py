@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
+import numpy as np
 
 from mos_monitor.model import (
-    MODELS, STATIONARY, AxisSchedule, Bounds, MarginEvaluator, PerturbationProfile, Pulse, SampledWaveform, Subject, all_constants, axis_margins,
+    all_constants, axis_margins, AxisSchedule, Bounds, MarginEvaluator, MODELS,
+    PerturbationProfile, Pulse, SampledWaveform, STATIONARY, Subject,
 )
 
 PROPERTY = settings(max_examples=100, deadline=None,

@@ -6,23 +6,22 @@ from __future__ import annotations
 import csv
 import io
 import math
-import struct
 from pathlib import Path
+import struct
 
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from mos_monitor.replay import cli as replay_cli
-from mos_monitor.replay import bag as replay_one
-from mos_monitor.io import outbag
 from mos_monitor import replay
+from mos_monitor.io import outbag
 from mos_monitor.model import MODELS
 from mos_monitor.pipeline.monitor import AXIS_DIRECTIONS, Monitor
 from mos_monitor.pipeline.settings import build_settings
-
+from mos_monitor.replay import bag as replay_one
+from mos_monitor.replay import cli as replay_cli
 from ros_helpers import params_file_values
-from test_replay_bags import REPO, TS, sha256, write_trial_bag
+from test_replay_bags import REPO, sha256, TS, write_trial_bag
 
 CONFIG = REPO / "config" / "mos_monitor.yaml"
 #: the axes the shipped configuration enables, and their margin directions

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import hashlib
 import math
-import struct
 from pathlib import Path
+import struct
 from typing import Optional, Sequence
 
 import numpy as np
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 from mos_monitor.io import cdr
 from mos_monitor.model import load_profiles

@@ -6,21 +6,20 @@ from __future__ import annotations
 import csv
 import io
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
-import pytest
 from mcap.reader import NonSeekingReader
+import pytest
 
+from mos_monitor import replay
 from mos_monitor.io import atomic
 from mos_monitor.io import cdr
-from mos_monitor import replay
 from mos_monitor.pipeline.monitor import Monitor
 from mos_monitor.pipeline.settings import build_settings
-
 from ros_helpers import params_file_values
-from test_replay_bags import REPO, mcap_file, sha256, write_trial_bag
+from test_replay_bags import mcap_file, REPO, sha256, write_trial_bag
 
 
 def run(*args) -> tuple[int, str]:

@@ -8,8 +8,8 @@ import csv
 import io
 from pathlib import Path
 
-import pytest
 from mcap.records import Chunk, DataEnd, Schema
+import pytest
 
 from mos_monitor import replay
 

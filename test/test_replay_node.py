@@ -10,8 +10,8 @@ recorders.
 from __future__ import annotations
 
 import io
-import struct
 from pathlib import Path
+import struct
 
 import pytest
 

@@ -13,7 +13,6 @@ import pytest
 
 from mos_monitor import replay
 from mos_monitor.io import atomic
-
 from test_replay_bags import REPO, write_trial_bag
 
 #: replay.main in a child process that stops before it commits the CSV (its output bag is in

@@ -7,17 +7,16 @@ from __future__ import annotations
 import errno
 import io
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from mos_monitor import replay
 from mos_monitor.io import atomic, children, csvout
 from mos_monitor.replay import figure
-
 from test_replay_bags import REPO, write_trial_bag
 
 #: replay.main in a child process whose figure child or CSV writer child (``sys.argv[1]``)

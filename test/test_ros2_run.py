@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import importlib.util
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -24,13 +24,14 @@ if importlib.util.find_spec("colcon_core") is None:
                 "ros-jazzy-ament-package)", allow_module_level=True)
 rclpy = pytest.importorskip("rclpy")
 
-from nav_msgs.msg import Odometry  # noqa: E402
+# after the importorskip: not at the top (E402), nor sortable before pytest (I100)
+from nav_msgs.msg import Odometry  # noqa: E402,I100
 from std_msgs.msg import Float64, Header  # noqa: E402
 
 from mos_monitor.pipeline.monitor import Monitor  # noqa: E402
 from mos_monitor.pipeline.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, params_file_values, trigger,
+    node_env, NodeProcess, odometry, params_file_values, REPO, TestRos, trigger, VENV_PYTHON,
 )
 
 S = 1_000_000_000

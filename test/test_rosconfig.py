@@ -11,8 +11,8 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import parameter_dict_from_yaml_file  # noqa: E402
 
-from mos_monitor.ros import rosconfig  # noqa: E402
 from mos_monitor.pipeline.settings import SPECS  # noqa: E402
+from mos_monitor.ros import rosconfig  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -3,12 +3,12 @@ mcap's own readers get; what was lost is reported with its place; inputs are onl
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
+import shutil
 
-import pytest
 from mcap.records import Channel, Chunk, ChunkIndex, DataEnd, Message, MessageIndex, Schema
 from mcap.stream_reader import breakup_chunk
+import pytest
 from rosbags.rosbag2 import Reader
 
 from mos_monitor.io import mcapcheck

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from mos_monitor.model import ConfigurationError
-from mos_monitor.pipeline.settings import PARAMETERS, build_settings, check_value, default_values
+from mos_monitor.pipeline.settings import build_settings, check_value, default_values, PARAMETERS
 
 
 def test_every_parameter_has_a_description_and_a_consistent_default():

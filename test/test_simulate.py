@@ -15,7 +15,7 @@ import pytest
 from mos_monitor import simulate as sim
 from mos_monitor.io.bagwrite import BagWriter, OutputExistsError
 from mos_monitor.model import (
-    AXES, AxisSchedule, Pulse, Subject, all_constants, axis_margins, com_trajectory, load_profiles,
+    all_constants, AXES, axis_margins, AxisSchedule, com_trajectory, load_profiles, Pulse, Subject,
 )
 
 REPO = Path(__file__).resolve().parents[1]

@@ -21,10 +21,11 @@ import numpy as np
 import pytest
 
 from mos_monitor.model import (
-    G, MODELS, ConfigurationError, PendulumConstants, Subject, all_constants,
+    all_constants, ConfigurationError, G, MODELS, PendulumConstants, Subject,
 )
 from mos_monitor.model.subject import (
-    PENDULUM_TO_LEG_LENGTH, WINTER_ANKLE_HEIGHT_PER_HEIGHT, WINTER_FOOT_MASS_PER_BODY_MASS, WINTER_LEG_LENGTH_PER_HEIGHT,
+    PENDULUM_TO_LEG_LENGTH, WINTER_ANKLE_HEIGHT_PER_HEIGHT, WINTER_FOOT_MASS_PER_BODY_MASS,
+    WINTER_LEG_LENGTH_PER_HEIGHT,
 )
 
 

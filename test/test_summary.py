@@ -14,9 +14,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from mos_monitor import replay
 from mos_monitor.io.bagread import open_bag
-from mos_monitor.model import MODELS, load_profiles
-from mos_monitor.replay.summary import TrialTracker, format_table, write_csv
-
+from mos_monitor.model import load_profiles, MODELS
+from mos_monitor.replay.summary import format_table, TrialTracker, write_csv
 from test_replay_bags import REPO, T0, TS, write_trial_bag
 
 PROFILE = load_profiles(REPO / "config" / "perturbations.yaml")["small_backward"]

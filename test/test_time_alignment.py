@@ -12,20 +12,19 @@ from __future__ import annotations
 import csv
 import io
 import math
-import random
 from pathlib import Path
+import random
 
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from mos_monitor.io import cdr
 from mos_monitor import replay
 from mos_monitor import simulate as sim
-from mos_monitor.model import AXES, MODELS, STATIONARY, all_constants, axis_margins
+from mos_monitor.io import cdr
+from mos_monitor.model import all_constants, AXES, axis_margins, MODELS, STATIONARY
 from mos_monitor.pipeline.settings import build_settings
-
-from test_replay_bags import TS, odometry_cdr
+from test_replay_bags import odometry_cdr, TS
 
 S = 1_000_000_000
 MS = 1_000_000

@@ -27,22 +27,22 @@ from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import dataclass, replace
 import math
+from pathlib import Path
 import signal
 import sys
 import traceback
-from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Mapping, Optional, Sequence, TextIO
 
-from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, PerturbationProfile, Subject
-from ..model import fsr as analytic
-from ..model import load_profiles
-from ..io.atomic import AtomicFile, OutputError
-from ..pipeline.settings import build_settings, package_config_dir, static_bounds
 from . import grid, sensitivity, threshold
 from .ocp import ACCURATE, FIRST_ORDER
 from .parallel import Progress
+from ..io.atomic import AtomicFile, OutputError
+from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, PerturbationProfile, Subject
+from ..model import fsr as analytic
+from ..model import load_profiles
+from ..pipeline.settings import build_settings, package_config_dir, static_bounds
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_CHECK, EXIT_OUTPUT = 0, 1, 2, 3, 5
 EXIT_INTERRUPTED = 130

@@ -10,9 +10,9 @@ from typing import BinaryIO, Optional, Sequence
 
 import numpy as np
 
+from .grid import fsr_map, FsrMap, VerifyRow
+from .sensitivity import SensitivityRow, SWEEPS
 from ..model import AxisSchedule, Bounds, Subject
-from .grid import FsrMap, VerifyRow, fsr_map
-from .sensitivity import SWEEPS, SensitivityRow
 
 #: Face colours of the models in the boxplots, as in the paper's Fig. 2C (NSh white, Sh grey).
 FACES = {"hof": "0.85", "nsh": "white", "sh": "0.6"}

@@ -13,10 +13,10 @@ from typing import Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from ..model import MODELS, AxisSchedule, Bounds, PendulumConstants, Subject
-from ..model import fsr as analytic
 from .ocp import ACCURATE, FsrSolver, Transcription
 from .parallel import Progress, run_all
+from ..model import AxisSchedule, Bounds, MODELS, PendulumConstants, Subject
+from ..model import fsr as analytic
 
 #: Models whose FSR the optimal-control check covers (Hof's static BoS is NSh at rest).
 VERIFY_MODELS: tuple[str, ...] = ("nsh", "sh")

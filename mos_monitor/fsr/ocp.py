@@ -32,14 +32,14 @@ acceleration). A finite horizon can only lower the optimum; the loss decays like
 
 from __future__ import annotations
 
-import math
 from collections import OrderedDict
 from dataclasses import dataclass
+import math
 from typing import NamedTuple, Optional
 
 import numpy as np
 
-from ..model import G, AxisSchedule, Bounds, Subject
+from ..model import AxisSchedule, Bounds, G, Subject
 
 #: Transcription schemes.
 SCHEMES = ("exact", "euler")

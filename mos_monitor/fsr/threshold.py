@@ -9,14 +9,14 @@ one linear program), which is the check that the two agree.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import NamedTuple, Optional, Sequence
 
-from ..model import AxisSchedule, Bounds, PendulumConstants, Subject
-from ..model import fsr as analytic
 from .ocp import ACCURATE, FsrSolver, Transcription
 from .parallel import Progress, run_all
+from ..model import AxisSchedule, Bounds, PendulumConstants, Subject
+from ..model import fsr as analytic
 
 #: Models of the threshold table (Hof's static BoS never predicts a step for a standing person).
 THRESHOLD_MODELS: tuple[str, ...] = ("nsh", "sh")

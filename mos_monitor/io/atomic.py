@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import secrets
 import shlex
 import socket
 import time
-from pathlib import Path
 from typing import Optional, Sequence
 
 

@@ -6,11 +6,11 @@ themselves.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import os
+from pathlib import Path, PurePath
 import re
 import sys
-from dataclasses import dataclass, field
-from pathlib import Path, PurePath
 from typing import Callable, Optional, Sequence
 
 import yaml

@@ -13,17 +13,17 @@ together. One API for every consumer (the replay tool, the real-time ``play`` to
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import heapq
 import itertools
 import operator
 import os
-import tempfile
-from dataclasses import dataclass
 from pathlib import Path
+import tempfile
 from typing import Iterable, Iterator, Optional
 
 from .bagfiles import BagError, discover_bags, layout, plain_copy, zstd
-from .bagsources import Message, ReadReport, Source, open_file
+from .bagsources import Message, open_file, ReadReport, Source
 from .salvage import ChunkLoss
 
 __all__ = [

@@ -8,11 +8,11 @@ together.
 
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass, field
 import itertools
 import operator
 import os
-from collections import Counter
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Optional, Protocol
 

@@ -32,9 +32,9 @@ What it guarantees:
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import secrets
 import shutil
-from pathlib import Path
 from types import TracebackType
 from typing import Any, Optional, Sequence
 
@@ -42,7 +42,7 @@ from rosbags.interfaces import (
     Connection, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime,
 )
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 __all__ = [
     "BagWriteError", "BagWriter", "OutputExistsError", "header", "make_qos", "time_msg",

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import signal
 import traceback
-from pathlib import Path
 from typing import Optional
-
 
 from .atomic import OutputError
 

@@ -7,9 +7,9 @@ from typing import Sequence
 
 import numpy as np
 
-from ..pipeline.outputs import Layout
 from .atomic import AtomicFile
 from .children import child_outcome, child_signals, failure, start_child
+from ..pipeline.outputs import Layout
 
 
 def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps: np.ndarray,

@@ -8,9 +8,9 @@ and the chunks that declare channels), and says whether rosbags may read the fil
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
+import struct
 from typing import BinaryIO, Optional
 
 from mcap.exceptions import McapError
@@ -20,7 +20,7 @@ from mcap.records import Channel, Footer, McapRecord, Message, Schema
 from mcap.summary import Summary
 
 from .salvage import (
-    HEAD, MAGIC, ChannelInfo, open_mcap, parse_record, read_chunk, record_head, schema_name,
+    ChannelInfo, HEAD, MAGIC, open_mcap, parse_record, read_chunk, record_head, schema_name,
 )
 
 __all__ = ["Verdict", "check"]

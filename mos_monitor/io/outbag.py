@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import collections
-import struct
-import zlib
 from io import BytesIO
 from pathlib import Path
+import struct
 from typing import Optional, Sequence
+import zlib
 
 import numpy as np
 
 from . import cdr
-from ..pipeline.outputs import BOS_FRAME, OutMsg, bos_corners, encode
 from .atomic import OutputError
+from ..pipeline.outputs import bos_corners, BOS_FRAME, encode, OutMsg
 
 
 class _ChunkPacker:

@@ -7,17 +7,17 @@ records with the ``mcap`` library. The record helpers here are shared with
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import heapq
 import io
 import os
-import struct
-from dataclasses import dataclass, field
 from pathlib import Path
+import struct
 from typing import BinaryIO, Iterator, Optional
 
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, McapRecord, Message, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader, get_chunk_data_stream
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, StreamReader
 
 __all__ = ["ChannelInfo", "ChunkLoss", "Survey", "Unreadable", "read", "survey"]
 

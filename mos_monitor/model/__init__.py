@@ -10,13 +10,14 @@ Inkol & Vallis (2019) adjusted dynamic margin of stability. Start with
 from .errors import ConfigurationError
 from .kinematics import onset_crossing_time, peak_planned_velocity, planned_speed, planned_velocity
 from .margins import (
-    AxisMargin, AxisMarginArrays, Bounds, MarginEvaluator, ModelMargins, axis_margins, bos, xcom,
+    axis_margins, AxisMargin, AxisMarginArrays, bos, Bounds, MarginEvaluator, ModelMargins, xcom,
 )
 from .perturbation import (
-    AXES, STATIONARY, AxisSchedule, CompiledSchedule, PerturbationProfile, Pulse, SampledWaveform, pulses_from_pairs,
+    AXES, AxisSchedule, CompiledSchedule, PerturbationProfile, Pulse, pulses_from_pairs,
+    SampledWaveform, STATIONARY,
 )
 from .profiles import load_profiles, parse_profiles
-from .subject import G, MODELS, PendulumConstants, Subject, all_constants
+from .subject import all_constants, G, MODELS, PendulumConstants, Subject
 from .trajectory import com_trajectory
 
 __all__ = [

@@ -18,15 +18,15 @@ Two paths, same numbers (tested to 1e-12 m):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
 
 from .errors import ConfigurationError, require_finite
-from .perturbation import AXES, PerturbationProfile, STATIONARY, AxisSchedule
-from .subject import MODELS, PendulumConstants, Subject, all_constants
+from .perturbation import AXES, AxisSchedule, PerturbationProfile, STATIONARY
+from .subject import all_constants, MODELS, PendulumConstants, Subject
 
 
 @dataclass(frozen=True)

@@ -25,8 +25,8 @@ live node's per-sample callback.
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Iterable, Mapping, Optional, Sequence
 
 import numpy as np

@@ -25,11 +25,11 @@ The three models (docs/model.md):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Literal, Optional
 
-from .errors import ConfigurationError, require_positive, require_non_negative
+from .errors import ConfigurationError, require_non_negative, require_positive
 
 #: Gravitational acceleration used throughout (Table 1), m/s².
 G = 9.81

@@ -23,12 +23,12 @@ Two statuses are reported:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
-from ..model import MODELS
 from .monitor import FAULTS, Monitor
+from ..model import MODELS
 
 #: Level values, the same bytes as ``diagnostic_msgs/DiagnosticStatus``.
 OK, WARN, ERROR, STALE = 0, 1, 2, 3

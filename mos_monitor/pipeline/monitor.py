@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
-import math
 from collections import deque
+import math
 from typing import Callable, Optional, Sequence
 
-from ..model import MODELS, Bounds, ConfigurationError, MarginEvaluator
-from ..model.kinematics import onset_crossing_time
-from ..model.perturbation import STATIONARY, PerturbationProfile
+from .faults import Fault, FAULTS
 from .pairing import EXTRAPOLATED, PlatformTrack
 from .settings import MonitorSettings
 from .stamps import StampGuard, Verdict
-from .faults import FAULTS, Fault
 from .trial import Debounce, LostTriggerCheck, MonitorSample, OnsetWatch, TrialState
 from .velocity import VelocityEstimator
+from ..model import Bounds, ConfigurationError, MarginEvaluator, MODELS
+from ..model.kinematics import onset_crossing_time
+from ..model.perturbation import PerturbationProfile, STATIONARY
 
 #: Output names of the two directions of each axis: (upper bound side, lower bound side).
 AXIS_DIRECTIONS = {"sagittal": ("forward", "backward"), "frontal": ("left", "right")}

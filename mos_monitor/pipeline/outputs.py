@@ -12,14 +12,14 @@ its values are in that vector.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
+import struct
 from typing import Any, Callable, Sequence
 
-from ..io import cdr
-from ..model import MODELS
 from .monitor import AXIS_DIRECTIONS, MonitorSample
 from .settings import MonitorSettings
+from ..io import cdr
+from ..model import MODELS
 
 #: frame_id of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
 BOS_FRAME = "bos"

@@ -11,13 +11,13 @@ No ROS import here: the table is plain data.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
 
 from ..model import (
-    AXES, MODELS, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles,
+    AXES, Bounds, ConfigurationError, load_profiles, MODELS, PerturbationProfile, Subject,
 )
 
 NODE_NAME = "mos_monitor"

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Optional
 
-from ..model import MODELS, ModelMargins
+from ..model import ModelMargins, MODELS
 from ..model.perturbation import PerturbationProfile
 
 class Debounce:

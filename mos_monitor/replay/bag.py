@@ -2,25 +2,25 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
+import time
 from typing import Optional
 
-
-from ..io.bagread import BagError, open_bag
-from ..model import ConfigurationError
-from ..pipeline.monitor import FAULTS, Monitor
-from ..pipeline.outputs import POINT, POLYGON, Layout, output_messages
-from ..pipeline.settings import build_settings
-from .summary import TrialResult, format_table, write_csv
-from ..io.atomic import AtomicFile, OutputError
-from ..io.csvout import CsvSink
-from ..io.outbag import OutputBag
 from .constants import (
-    EXIT_OK, EXIT_OUTPUT, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_USAGE, HEADER, INPUT_TOPICS, InputError, ODOMETRY, SIM_STEP_TOPIC,
+    EXIT_OK, EXIT_OUTPUT, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_USAGE, HEADER, INPUT_TOPICS,
+    InputError, ODOMETRY, SIM_STEP_TOPIC,
 )
 from .run import _stream
+from .summary import format_table, TrialResult, write_csv
+from ..io.atomic import AtomicFile, OutputError
+from ..io.bagread import BagError, open_bag
+from ..io.csvout import CsvSink
+from ..io.outbag import OutputBag
+from ..model import ConfigurationError
+from ..pipeline.monitor import FAULTS, Monitor
+from ..pipeline.outputs import Layout, output_messages, POINT, POLYGON
+from ..pipeline.settings import build_settings
 
 
 @dataclass

@@ -3,25 +3,25 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import signal
 import sys
 import traceback
-from pathlib import Path
 from typing import Callable, Optional, Sequence
 
-
-from ..io.bagread import BagError, discover_bags
-from ..model import ConfigurationError
-from ..pipeline.outputs import Layout, output_messages
-from ..ros.rosconfig import describe, params_files, read, split_ros_args
-from ..pipeline.settings import MonitorSettings, build_settings, package_config_dir
+from .bag import BagResult, inside, Job, output_paths, replay_bag
+from .constants import (
+    EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_UNUSABLE, EXIT_USAGE, INPUT_TOPICS,
+    PROG, UsageError,
+)
 from .summary import format_table, write_csv
 from ..io.atomic import AtomicFile, OutputError, OutputLock
-from ..io.children import STOP, STOP_SIGNALS, child_signals, stopped
-from .bag import BagResult, Job, inside, output_paths, replay_bag
-from .constants import (
-    EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_UNUSABLE, EXIT_USAGE, INPUT_TOPICS, PROG, UsageError,
-)
+from ..io.bagread import BagError, discover_bags
+from ..io.children import child_signals, STOP, STOP_SIGNALS, stopped
+from ..model import ConfigurationError
+from ..pipeline.outputs import Layout, output_messages
+from ..pipeline.settings import build_settings, MonitorSettings, package_config_dir
+from ..ros.rosconfig import describe, params_files, read, split_ros_args
 
 
 class _Parser(argparse.ArgumentParser):

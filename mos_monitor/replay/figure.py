@@ -18,8 +18,8 @@ plot window fixed by the profile: :data:`BEFORE_S` before its first acceleration
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Optional, Sequence
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
-from ..model import MODELS
-from ..pipeline.outputs import Layout
-from ..pipeline.settings import MonitorSettings
 from .summary import TrialResult, TrialTracker
 from ..io.atomic import AtomicFile, OutputError
 from ..io.children import child_outcome, child_signals, failure, start_child
+from ..model import MODELS
+from ..pipeline.outputs import Layout
+from ..pipeline.settings import MonitorSettings
 
 
 class _Figure:

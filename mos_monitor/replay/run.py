@@ -3,25 +3,25 @@
 from __future__ import annotations
 
 import collections
-import math
-import struct
 from dataclasses import dataclass
+import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Optional
+import struct
+from typing import Any, Optional, TYPE_CHECKING
 
 import numpy as np
 
+from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
+from .figure_output import _Figure, FigureOutput
+from .summary import format_table, TrialResult, TrialTracker, write_csv
 from ..io import cdr
+from ..io.atomic import AtomicFile
+from ..io.csvout import CsvSink
+from ..io.outbag import OutputBag
 from ..model import MODELS
 from ..pipeline.monitor import Monitor
 from ..pipeline.outputs import Layout
 from ..pipeline.settings import MonitorSettings
-from .summary import TrialResult, TrialTracker, format_table, write_csv
-from ..io.atomic import AtomicFile
-from ..io.csvout import CsvSink
-from ..io.outbag import OutputBag
-from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
-from .figure_output import FigureOutput, _Figure
 
 if TYPE_CHECKING:
     from .bag import BagResult, Job

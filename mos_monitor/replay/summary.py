@@ -27,9 +27,9 @@ writes it in SI units (m, s), units in the column names.
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 import io
 import math
-from dataclasses import dataclass
 from typing import Iterable, Optional, Sequence
 
 import numpy as np

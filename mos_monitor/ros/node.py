@@ -22,24 +22,24 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
 )
 from std_msgs.msg import Bool, Float64, Header
 
-from ..io import cdr
 from . import rosconfig
-from .executor import DEFAULT_EXECUTOR, EXECUTORS, StopFlag, spin_until_stopped
-from ..pipeline.diagnostics import DiagnosticsReporter, StatusRecord
-from ..model import MODELS, ConfigurationError
+from .executor import DEFAULT_EXECUTOR, EXECUTORS, spin_until_stopped, StopFlag
+from ..io import cdr
+from ..model import ConfigurationError, MODELS
 from ..pipeline.diagnostics import BENIGN_FAULTS
+from ..pipeline.diagnostics import DiagnosticsReporter, StatusRecord
 from ..pipeline.monitor import FAULTS, Monitor, MonitorSample
-from ..pipeline.outputs import BOOL, FLOAT64, POINT, POLYGON, Layout, encoder, output_messages
+from ..pipeline.outputs import BOOL, encoder, FLOAT64, Layout, output_messages, POINT, POLYGON
 from ..pipeline.settings import (
-    NODE_NAME, SPECS, MonitorSettings, build_settings, check_value, static_bounds,
+    build_settings, check_value, MonitorSettings, NODE_NAME, SPECS, static_bounds,
 )
 
 #: A backward jump of ROS time larger than this (a looped bag, /clock restarted) resets the

@@ -34,8 +34,8 @@ import sys
 import time
 from typing import Callable, Optional
 
-from ..io import cdr
 from . import rosconfig
+from ..io import cdr
 from ..io.bagread import BagError, open_bag
 from ..model import ConfigurationError
 

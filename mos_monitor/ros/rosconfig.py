@@ -25,16 +25,15 @@ afterwards inherits a DDS participant.
 from __future__ import annotations
 
 import ast
+from dataclasses import dataclass
 import difflib
 import re
-from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
-import rclpy
-import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
 )
+import rclpy
 from rclpy.context import Context
 from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException, ParameterException,
@@ -43,10 +42,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
+import yaml
 
 from ..model import ConfigurationError, load_profiles
 from ..pipeline.settings import (
-    NODE_NAME, PARAMETERS, SPECS, MonitorSettings, ParamSpec, ParamValue, build_settings, check_value, package_config_dir,
+    build_settings, check_value, MonitorSettings, NODE_NAME, package_config_dir, PARAMETERS,
+    ParamSpec, ParamValue, SPECS,
 )
 
 __all__ = [

@@ -10,13 +10,17 @@ docs/simulator.md describes the model, what the bags hold, and why the small per
 give only modest negative Hof margins.
 """
 
-from .bag import TrialBag, read_trial_bag, sample_bag_trials, write_sample_bags, write_trial_bag
+from .bag import read_trial_bag, sample_bag_trials, TrialBag, write_sample_bags, write_trial_bag
 from .cli import main
 from .defaults import (
-    ARRIVAL_JITTER_S, BOS_BACKWARD, BOS_FORWARD, BOS_LEFT, BOS_RIGHT, COM_NOISE_M, DEFAULT_HEIGHT, DEFAULT_LEAD_S, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, SIM_DT, TOPICS, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, default_bounds, default_profiles_path, default_subject,
+    ARRIVAL_JITTER_S, BOS_BACKWARD, BOS_FORWARD, BOS_LEFT, BOS_RIGHT, COM_NOISE_M, default_bounds,
+    DEFAULT_HEIGHT, DEFAULT_LEAD_S, DEFAULT_MASS, default_profiles_path, DEFAULT_RATE_HZ,
+    default_subject, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN,
+    PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, SIM_DT, TOPICS, TORQUE_MODELS,
+    TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS,
 )
-from .dynamics import ControllerParams, SteppingParams, open_loop_response
-from .trial import SimulatedTrial, perturbed_axes, simulate_session, simulate_trial
+from .dynamics import ControllerParams, open_loop_response, SteppingParams
+from .trial import perturbed_axes, simulate_session, simulate_trial, SimulatedTrial
 
 __all__ = [
     "ARRIVAL_JITTER_S", "BOS_BACKWARD", "BOS_FORWARD", "BOS_LEFT", "BOS_RIGHT", "COM_NOISE_M",

@@ -18,7 +18,7 @@ import numpy as np
 from .defaults import (
     COM_NOISE_M, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, TOPICS,
 )
-from .trial import SimulatedTrial, simulate_trial
+from .trial import simulate_trial, SimulatedTrial
 
 def _odometry(types, stamp_ns: int, child: str, pos: np.ndarray, vel: np.ndarray,
               pose_cov: np.ndarray, twist_cov: np.ndarray):

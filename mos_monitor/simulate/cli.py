@@ -12,16 +12,17 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 from typing import Optional, Sequence
 
-from ..model import AXES, ConfigurationError, Subject, load_profiles
 from .bag import write_sample_bags, write_trial_bag
 from .defaults import (
-    ARRIVAL_JITTER_S, DEFAULT_HEIGHT, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, SAMPLE_BAGS, TORQUE_MODELS, VELOCITY_FILTERS, default_profiles_path,
+    ARRIVAL_JITTER_S, DEFAULT_HEIGHT, DEFAULT_MASS, default_profiles_path, DEFAULT_RATE_HZ,
+    DEFAULT_TAIL_S, SAMPLE_BAGS, TORQUE_MODELS, VELOCITY_FILTERS,
 )
 from .trial import perturbed_axes, simulate_session
+from ..model import AXES, ConfigurationError, load_profiles, Subject
 
 class _UsageError(Exception):
     pass

@@ -21,14 +21,14 @@ docs/simulator.md explains the choices and their consequences for the margins.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from .defaults import default_subject, SIM_DT, TORQUE_MODELS
 from ..model import AxisSchedule, Bounds, ConfigurationError, G, Subject
-from .defaults import SIM_DT, TORQUE_MODELS, default_subject
 
 @dataclass(frozen=True)
 class ControllerParams:

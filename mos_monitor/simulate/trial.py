@@ -12,18 +12,21 @@ prediction is checked against). Reproducible: everything random comes from
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-from ..model import AXES, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles
 from .defaults import (
-    ARRIVAL_JITTER_S, COM_NOISE_M, DEFAULT_LEAD_S, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, WARMUP_S, default_bounds, default_profiles_path, default_subject,
+    ARRIVAL_JITTER_S, COM_NOISE_M, default_bounds, DEFAULT_LEAD_S, default_profiles_path,
+    DEFAULT_RATE_HZ, default_subject, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS,
+    LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS,
+    TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, WARMUP_S,
 )
-from .dynamics import ControllerParams, SteppingParams, _simulate_axis
+from .dynamics import _simulate_axis, ControllerParams, SteppingParams
+from ..model import AXES, Bounds, ConfigurationError, load_profiles, PerturbationProfile, Subject
 
 @dataclass
 class SimulatedTrial:
