@@ -118,6 +118,7 @@ def profile_axis(profile: PerturbationProfile, requested: str) -> str:
 # -- the command line -----------------------------------------------------------------------------
 
 class _Parser(argparse.ArgumentParser):
+
     def error(self, message: str) -> None:  # exit 2 with one line, no traceback
         raise UsageError(message)
 
@@ -247,14 +248,14 @@ class Outputs:
                 raise OutputError("outputs exist already (use --force to replace them): "
                                   + ", ".join(existing))
 
-    def open(self, name: str, *, binary: bool = False) -> AtomicFile:
+    def open_file(self, name: str, *, binary: bool = False) -> AtomicFile:
         path = next(p for p in self.paths if p.name == name)
         f = AtomicFile(path, force=self.force, binary=binary)
         self.files.append(f)
         return f
 
     def csv(self, name: str, columns: Sequence[str], rows) -> None:
-        f = self.open(name)
+        f = self.open_file(name)
         w = csv.writer(f.f, lineterminator="\n")
         w.writerow(columns)
         for row in rows:
@@ -307,7 +308,7 @@ def cmd_map(args, config: Configuration, outputs_for, stdout: TextIO) -> int:
         rows = fmap.rows()
         outputs.csv(f"{name}_fsr_map.csv", grid.map_columns(), rows)
         if not args.no_figure:
-            figures.draw_map(outputs.open(f"{name}_fsr_map.png", binary=True).f, name=name,
+            figures.draw_map(outputs.open_file(f"{name}_fsr_map.png", binary=True).f, name=name,
                              subject=config.subject, bounds=bounds, schedule=schedule,
                              grid=fmap, axis=axis, model=args.figure_model,
                              caption=_subject_caption(config, axis))
@@ -378,7 +379,7 @@ def cmd_verify(args, config: Configuration, outputs_for, stdout: TextIO) -> int:
     if not args.no_figure:
         from . import figures
         figures.draw_verification(
-            outputs.open("fsr_verify.png", binary=True).f, rows=rows,
+            outputs.open_file("fsr_verify.png", binary=True).f, rows=rows,
             caption=f"analytic vs optimal control ({tr.describe()})",
             first_order=first[1] if first else None,
             first_order_caption=f"first order ({first[0].describe()})" if first else "")
@@ -399,7 +400,7 @@ def cmd_sensitivity(args, config: Configuration, outputs_for, stdout: TextIO) ->
     print("\n".join(lines), file=stdout)
     if not args.no_figure:
         from . import figures
-        figures.draw_sensitivity(outputs.open("fsr_sensitivity.png", binary=True).f, rows=rows,
+        figures.draw_sensitivity(outputs.open_file("fsr_sensitivity.png", binary=True).f, rows=rows,
                                  caption="NSh − Sh, Table 3 sweeps; "
                                  + _subject_caption(config, "sagittal"))
     return EXIT_OK

@@ -7,4 +7,4 @@
   output bag, packed chunk by chunk;
 * :mod:`.csvout` — the per-sample CSV; :mod:`.atomic` — outputs that are complete or absent;
 * :mod:`.children` — writer processes forked beside the replay, and its stop signals.
-"""
+"""  # noqa: A005 -- mos_monitor.io, imported as a subpackage, never as a top-level io

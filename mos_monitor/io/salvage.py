@@ -53,7 +53,7 @@ class ChunkLoss:
 class ChannelInfo:
     """A channel as the data section declares it, with its schema's name as the message type."""
 
-    id: int
+    channel_id: int
     topic: str
     msgtype: str
     encoding: str

@@ -66,8 +66,9 @@ class AxisMarginArrays(NamedTuple):
     plus: np.ndarray
     minus: np.ndarray
 
+    # ξmin, beside plus and minus; public API, and an attribute does not shadow min()
     @property
-    def min(self) -> np.ndarray:
+    def min(self) -> np.ndarray:  # noqa: A003
         """ξmin = min(ξ+, ξ−), m."""
         return np.minimum(self.plus, self.minus)
 
@@ -135,7 +136,7 @@ class ModelMargins(NamedTuple):
 
     model: str
     axes: tuple[AxisMargin, ...]
-    min: float
+    min: float  # noqa: A003 -- ξmin, public API; a field does not shadow min()
 
 
 class MarginEvaluator:

@@ -173,7 +173,8 @@ class AxisSchedule:
         """
         return self.compile(omega, gain).delta(t)
 
-    def compile(self, omega: float, gain: float) -> "CompiledSchedule":
+    # public API (AxisSchedule.compile, CompiledSchedule); a method does not shadow compile()
+    def compile(self, omega: float, gain: float) -> "CompiledSchedule":  # noqa: A003
         """Precompute what Δ(t) needs for one model's Ω and K."""
         return CompiledSchedule(self, omega, gain)
 

@@ -66,11 +66,11 @@ class Layout:
     def minus(self, model: int, axis: int) -> int:
         return self.plus(model, axis) + 1
 
-    def min(self, model: int) -> int:
+    def minimum(self, model: int) -> int:
         return model * self.block + 2 * self.na
 
     def step(self, model: int) -> int:
-        return self.min(model) + 1
+        return self.minimum(model) + 1
 
     def position(self, axis: int) -> int:
         return len(MODELS) * self.block + axis
@@ -90,7 +90,7 @@ class Layout:
     @property
     def size(self) -> int:
         return len(MODELS) * self.block + 5 * self.na + (3 * len(MODELS) * self.na
-                                                        if self.detail else 0)
+                                                         if self.detail else 0)
 
     def build(self, sample: MonitorSample) -> list:
         """The vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
@@ -121,7 +121,7 @@ class Layout:
                 up, down = AXIS_DIRECTIONS[axis]
                 cols.append((f"{m}_margin_{up}", self.plus(k, a), "%.17g"))
                 cols.append((f"{m}_margin_{down}", self.minus(k, a), "%.17g"))
-            cols.append((f"{m}_margin_min", self.min(k), "%.17g"))
+            cols.append((f"{m}_margin_min", self.minimum(k), "%.17g"))
             cols.append((f"{m}_step_predicted", self.step(k), "%d"))
         for a, axis in enumerate(self.axes):
             cols.append((f"com_pos_{axis}", self.position(a), "%.17g"))
@@ -192,7 +192,7 @@ def output_messages(settings: MonitorSettings, layout: Layout,
             up, down = AXIS_DIRECTIONS[axis]
             out.append(OutMsg(topic(f"{prefix}margin/{up}"), "f64", layout.plus(k, a)))
             out.append(OutMsg(topic(f"{prefix}margin/{down}"), "f64", layout.minus(k, a)))
-        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.min(k)))
+        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.minimum(k)))
         out.append(OutMsg(topic(f"{prefix}step_predicted"), "bool", layout.step(k)))
 
     margins("~/", layout.primary)

@@ -76,7 +76,7 @@ class _Run:
         self.layout = layout = Layout.of(settings, job.csv_detail)
         self.monitor = Monitor(settings, self._on_sample)
         self.primary = MODELS[settings.primary]
-        self.min_index = [layout.min(k) for k in range(len(MODELS))]
+        self.min_index = [layout.minimum(k) for k in range(len(MODELS))]
         self.step_index = [layout.step(k) for k in range(len(MODELS))]
         self.build = layout.build
         self.pack = struct.Struct(f"<{layout.size}d").pack  # the vector as float64 (flags 0/1)
