@@ -34,6 +34,7 @@ BACKWARD_BOUND = -0.06
 
 
 class EchoNode(Node):
+
     def __init__(self) -> None:
         super().__init__("mos_monitor")
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -53,6 +53,7 @@ SHAPES = {
 
 
 class _Writers:
+
     def __init__(self, rosbag2, mcap, rosbags):
         self.rosbag2, self.mcap, self.rosbags = rosbag2, mcap, rosbags
 
@@ -98,8 +99,7 @@ def test_a_bare_file_of_a_bag_and_topic_selection(writers, sample_messages, tmp_
         part = [m for m in rosbags_read(file) if m[0] in ("/trial_start", "/com")]
         assert got == part and got
     with open_bag(bag) as b:
-        assert [m for m in b.messages({"/com"})] == [m for m in sample_messages
-                                                     if m[0] == "/com"]
+        assert list(b.messages({"/com"})) == [m for m in sample_messages if m[0] == "/com"]
         assert b.topics["/com"].msgtype == "nav_msgs/msg/Odometry"
         assert b.topics["/com"].count == sum(m[0] == "/com" for m in sample_messages)
 

@@ -44,11 +44,11 @@ def odometry(stamp, frame, child, pos, vel, rest):
         header=header(stamp, frame), child_frame_id=child,
         pose=T["geometry_msgs/msg/PoseWithCovariance"](
             pose=T["geometry_msgs/msg/Pose"](position=P(x=pos[0], y=pos[1], z=pos[2]),
-                                            orientation=Q(x=rest, y=0.0, z=0.0, w=1.0)),
+                                             orientation=Q(x=rest, y=0.0, z=0.0, w=1.0)),
             covariance=np.full(36, rest)),
         twist=T["geometry_msgs/msg/TwistWithCovariance"](
             twist=T["geometry_msgs/msg/Twist"](linear=V(x=vel[0], y=vel[1], z=vel[2]),
-                                              angular=V(x=rest, y=rest, z=rest)),
+                                               angular=V(x=rest, y=rest, z=rest)),
             covariance=np.full(36, -rest)))
 
 

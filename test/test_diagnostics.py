@@ -152,8 +152,8 @@ def test_trial_record_reports_minimum_per_model_and_its_time(monitor):
     assert trial.value("trial samples") == "300"
     for k, model in enumerate(MODELS):
         value, stamp = monitor.trial.minimum[k]
-        assert float(trial.value(f"{model} trial min margin (m)")) == pytest.approx(value,
-                                                                                   abs=1e-6)
+        assert float(trial.value(f"{model} trial min margin (m)")) == pytest.approx(
+            value, abs=1e-6)
         assert float(trial.value(f"{model} trial min time (s)")) == pytest.approx(
             (stamp - T0) * 1e-9, abs=1e-6)
     assert trial.value("step predicted") == "yes"

@@ -100,7 +100,7 @@ def test_boundaries_broadcast_times_against_positions():
 
 def test_backward_translation_lowers_the_forward_edge_at_the_onset():
     """A backward platform acceleration throws the CoM forward: v+ drops by Ω·|Δ| at onset."""
-    kw = dict(subject=SUBJECT, bounds=BOS, schedule=LARGE_BACKWARD, x=0.0)
+    kw = {"subject": SUBJECT, "bounds": BOS, "schedule": LARGE_BACKWARD, "x": 0.0}
     before = fsr.boundaries(model="nsh", t=0.0, **kw).upper
     onset = fsr.boundaries(model="nsh", t=2.0, **kw).upper
     static = fsr.boundaries(model="hof", t=2.0, **kw).upper
@@ -145,7 +145,7 @@ def test_no_perturbation_every_model_is_hof(height, mass, bos, schedule, t, x):
 def test_the_edges_are_linear_in_the_accelerations(subject, bos, schedule, scale, t, x):
     """v±(s·ẍb) − v±(0) = s·(v±(ẍb) − v±(0)): the shift Ω·Δ(t) is linear in ẍb."""
     for model in ("nsh", "sh"):
-        kw = dict(subject=subject, bounds=bos, model=model, t=t, x=x)
+        kw = {"subject": subject, "bounds": bos, "model": model, "t": t, "x": x}
         zero = fsr.boundaries(schedule=AxisSchedule(), **kw)
         one = fsr.boundaries(schedule=schedule, **kw)
         scaled = fsr.boundaries(schedule=schedule.scaled(scale), **kw)
@@ -164,7 +164,7 @@ def test_step_threshold_is_where_standing_still_reaches_an_edge(subject, bos, sc
             assert th.side == ""
             continue
         assert th.side in ("forward", "backward")
-        kw = dict(subject=subject, bounds=bos, model=model, t=th.t, x=x)
+        kw = {"subject": subject, "bounds": bos, "model": model, "t": th.t, "x": x}
         at = fsr.boundaries(schedule=schedule.scaled(th.scale), **kw)
         edge = at.upper if th.side == "forward" else at.lower
         assert abs(float(edge)) < 1e-9
@@ -175,7 +175,7 @@ def test_step_threshold_is_where_standing_still_reaches_an_edge(subject, bos, sc
 
 
 def test_step_threshold_special_cases():
-    kw = dict(subject=SUBJECT, bounds=BOS, schedule=LARGE_BACKWARD)
+    kw = {"subject": SUBJECT, "bounds": BOS, "schedule": LARGE_BACKWARD}
     assert fsr.step_threshold(model="hof", x=0.06, **kw) == (math.inf, "", 2.0)
     assert fsr.step_threshold(model="nsh", x=0.25, **kw).scale == 0.0       # in front of the toe
     assert fsr.step_threshold(model="nsh", x=-0.1, **kw)[:2] == (0.0, "backward")

@@ -239,6 +239,7 @@ def test_profile_axis():
 
 
 class _Tty(io.StringIO):
+
     def isatty(self):
         return True
 
@@ -266,7 +267,7 @@ def test_progress_bar_only_on_a_terminal():
 
 def test_console_script_and_wrapper(repo):
     assert '"fsr = mos_monitor.fsr.cli:main"' in (repo / "setup.py").read_text()
-    assert 'fsr)' in (repo / "mos").read_text()
+    assert "fsr)" in (repo / "mos").read_text()
     result = subprocess.run([sys.executable, "-m", "mos_monitor.fsr.cli", "--help"],
                             capture_output=True, text=True, cwd=repo, timeout=60)
     assert result.returncode == 0 and "threshold" in result.stdout

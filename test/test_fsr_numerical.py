@@ -22,7 +22,7 @@ from mos_monitor.model import fsr
 
 SUBJECT = Subject.from_measurements(1.75, 70.0)
 BOS = Bounds(0.20, -0.06)
-SMALL_GRID = dict(com_norms=(0.0, 0.75, 1.5), time_steps=2)
+SMALL_GRID = {"com_norms": (0.0, 0.75, 1.5), "time_steps": 2}
 PROFILES = ("sim_i", "sim_ii", "sim_iii", "fsr_three_pulse", "fsr_sinusoid")
 #: A short, coarse transcription for the tests that look inside a trajectory.
 QUICK = Transcription(dt=0.02, tail=1.0)

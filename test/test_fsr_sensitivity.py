@@ -97,8 +97,8 @@ def test_statement_1_about_4_mm_at_com_half_without_acceleration(config, summary
 
 
 @pytest.mark.parametrize("sweep", ["pulse_duration", "magnitude"])
-def test_statement_2_longer_or_larger_pulses_reduce_the_error_and_widen_its_spread(summary,
-                                                                                    sweep):
+def test_statement_2_longer_or_larger_pulses_reduce_the_error_and_widen_its_spread(
+        summary, sweep):
     """Paper: 'Increasing pulse duration or acceleration magnitude had the surprising effect of
     monotonically reducing FSR error; however, variability across the horizon increased.'"""
     settings = _sweep(summary, sweep)

@@ -206,7 +206,7 @@ def test_trial_margins_match_the_model_core(rig):
     got = {key: c.messages[first[key]:] for key, c in rig.out.items()}
     assert all(len(v) == n for v in got.values()), {k: len(v) for k, v in got.items()}
     for prefix, model in [("/mos_monitor/", "nsh")] + [(f"/mos_monitor/{m}/", m)
-                                                        for m in MODELS]:
+                                                       for m in MODELS]:
         for d in DIRECTIONS:
             values = np.array([m.data for m in got[f"{prefix}margin/{d}"]])
             np.testing.assert_allclose(values, exp[model][d], rtol=0, atol=1e-9,
@@ -277,8 +277,8 @@ def test_late_subscriber_sees_the_current_step_state(rig):
     rig.stamp += 50 * DT          # a fresh stretch, no faster than the receive clock
     rig.lockstep(rig.stamp)
     assert rig.out["/mos_monitor/step_predicted"].last.data is True
-    assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(0.10 - OFFSET[0],
-                                                                            abs=1e-9)
+    assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(
+        0.10 - OFFSET[0], abs=1e-9)
     late = TestRos("late_subscriber")
     try:
         flag = late.collect(Bool, "/mos_monitor/step_predicted", reliable_qos(1, True))
@@ -295,7 +295,7 @@ def test_late_subscriber_sees_the_current_step_state(rig):
 def test_bad_input_is_counted_reported_and_publishes_nothing(rig):
     rig.lockstep(rig.next_stamp())
     last = rig.stamp
-    at_rest = dict(com_vel=(0.0, 0.0, 0.0), plat_vel=(0.0, 0.0, 0.0))
+    at_rest = {"com_vel": (0.0, 0.0, 0.0), "plat_vel": (0.0, 0.0, 0.0)}
     plat = PLATFORM_ORIGIN
     com = tuple(p + o for p, o in zip(plat, OFFSET))
     bad = {

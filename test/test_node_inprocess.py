@@ -253,8 +253,8 @@ def test_raw_odometry_reading_matches_rclpy():
     finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
     @hyp.settings(max_examples=300, deadline=None)
-    @hyp.given(st.text(max_size=40), st.text(max_size=40), st.lists(finite, min_size=9,
-                                                                     max_size=9))
+    @hyp.given(st.text(max_size=40), st.text(max_size=40),
+               st.lists(finite, min_size=9, max_size=9))
     def check(frame, child, values):
         values[0] = min(abs(values[0]), 1e6)
         if "\x00" in frame or "\x00" in child:
@@ -311,7 +311,7 @@ def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, p
     for t in topics:
         assert len(spy.sent[t]) == 1, t
     for prefix, k in [("/mos_monitor/", 1)] + [(f"/mos_monitor/{m}/", i)
-                                                for i, m in enumerate(MODELS)]:
+                                               for i, m in enumerate(MODELS)]:
         m = expected.margins[k]
         assert spy.last(prefix + "margin/forward").data == m.axes[0].plus
         assert spy.last(prefix + "margin/backward").data == m.axes[0].minus
@@ -337,7 +337,7 @@ BAD_INPUTS = {
     "com_stamp_backwards": lambda n, t: n._on_com(odometry(t - DT, (0.3, 0, 0.9))),
     "com_stamp_duplicate": lambda n, t: n._on_com(odometry(t, (0.3, 0, 0.9))),
     "com_frame": lambda n, t: n._on_com(odometry(t + DT, (0.3, 0, 0.9),
-                                                          frame_id="mocap")),
+                                                 frame_id="mocap")),
     "platform_stale": lambda n, t: (n._on_com(odometry(t + 10 * DT, (0.3, 0, 0.9))),
                                     setattr(n.receive_clock, "t", t + S), n._on_pairing_timer()),
     "platform_extrapolated": lambda n, t: (n._on_com(odometry(t + DT, (0.3, 0, 0.9))),

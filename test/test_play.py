@@ -153,7 +153,6 @@ def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
 
 def damaged_bags(root: Path) -> dict[str, Path]:
     """Bags that replay salvages with exit 3, each in its own way."""
-    from mos_monitor.io import cdr
     from test_replay_bags import T0, mcap_file, write_trial_bag
     bags = {}
     # damage the container cannot see: messages that do not decode (a flipped bit in an

@@ -255,7 +255,7 @@ def test_fast_packer_is_used_and_equals_the_slow_path(bags, tmp_path):
     results = {}
     for fast in (True, False):
         job = replay_one.Job(str(bags["large"]), "x", str(tmp_path / str(fast)), values, topics,
-                         None, False, False, False, False, fast_writer=fast)
+                             None, False, False, False, False, fast_writer=fast)
         res = replay_one.replay_bag(job)
         assert res.code == 0, res.lines
         assert any("fast packer" in line for line in res.lines) is (not fast)

@@ -272,8 +272,8 @@ def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
     with open(out, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        stamps = [m.log_time for _, _, m in reader.iter_messages(topics=["/mos_monitor/margin/min"],
-                                                                   log_time_order=False)]
+        stamps = [m.log_time for _, _, m in reader.iter_messages(
+            topics=["/mos_monitor/margin/min"], log_time_order=False)]
         assert len(stamps) > 1200
         assert min(c.message_start_time for c in summary.chunk_indexes) <= min(stamps)
         assert max(c.message_end_time for c in summary.chunk_indexes) >= max(stamps)

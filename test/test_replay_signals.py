@@ -187,8 +187,8 @@ def test_disk_full_for_the_summary(bag, tmp_path, monkeypatch, capfd):
     assert not [n for n in outputs_left(tmp_path / "out") if ".tmp-" in n or n.startswith(".")]
 
 
-def test_a_bug_in_a_child_is_an_internal_error_with_its_traceback(bag, tmp_path, monkeypatch,
-                                                                    capfd):
+def test_a_bug_in_a_child_is_an_internal_error_with_its_traceback(
+        bag, tmp_path, monkeypatch, capfd):
     def broken(path, **kw):
         raise ValueError("a bug in the figure code")
     monkeypatch.setattr(figure, "render", broken)
@@ -204,8 +204,8 @@ def test_child_outcomes():
     where = Path("out/x.csv")
     children.child_outcome(("ok",), 0, "CSV", where)
     with pytest.raises(atomic.OutputError, match=r"x.csv: cannot write the CSV: No space"):
-        children.child_outcome(children.failure(OSError(errno.ENOSPC, "No space left on device")),
-                              0, "CSV", where)
+        children.child_outcome(
+            children.failure(OSError(errno.ENOSPC, "No space left on device")), 0, "CSV", where)
     with pytest.raises(atomic.OutputError, match="the CSV process was killed by SIGKILL"):
         children.child_outcome(None, -signal.SIGKILL, "CSV", where)
     with pytest.raises(atomic.OutputError, match=r"ended unexpectedly \(exit code 3\)"):

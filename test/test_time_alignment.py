@@ -22,7 +22,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from mos_monitor import replay
 from mos_monitor import simulate as sim
 from mos_monitor.io import cdr
-from mos_monitor.model import all_constants, AXES, axis_margins, MODELS, STATIONARY
+from mos_monitor.model import all_constants, axis_margins, MODELS, STATIONARY
 from mos_monitor.pipeline.settings import build_settings
 from test_replay_bags import odometry_cdr, TS
 

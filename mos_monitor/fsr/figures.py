@@ -94,8 +94,8 @@ def _boxes(ax, rows: Sequence[VerifyRow], scale: float) -> None:
                 continue
             pos = i + (k - (len(models) - 1) / 2) * width
             bp = ax.boxplot([e], positions=[pos], widths=width * 0.85, patch_artist=True,
-                            showfliers=True, flierprops=dict(markersize=2),
-                            medianprops=dict(color="k"))
+                            showfliers=True, flierprops={"markersize": 2},
+                            medianprops={"color": "k"})
             for patch in bp["boxes"]:
                 patch.set_facecolor(FACES.get(m, "white"))
     ax.set_xticks(range(len(profiles)))
@@ -147,8 +147,8 @@ def draw_sensitivity(out: BinaryIO, *, rows: Sequence[SensitivityRow], caption: 
         values = list(dict.fromkeys(r.value for r in rows if r.sweep == sweep.name))
         data = [[r.error_mm for r in rows if r.sweep == sweep.name and r.value == v]
                 for v in values]
-        bp = ax.boxplot(data, patch_artist=True, flierprops=dict(markersize=2),
-                        medianprops=dict(color="k"))
+        bp = ax.boxplot(data, patch_artist=True, flierprops={"markersize": 2},
+                        medianprops={"color": "k"})
         for patch in bp["boxes"]:
             patch.set_facecolor("white")
         ax.set_xticks(range(1, len(values) + 1))
@@ -162,4 +162,3 @@ def draw_sensitivity(out: BinaryIO, *, rows: Sequence[SensitivityRow], caption: 
     fig.tight_layout()
     fig.savefig(out, dpi=DPI, format="png")
     plt.close(fig)
-

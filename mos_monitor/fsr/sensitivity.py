@@ -94,7 +94,7 @@ def sensitivity(*, subject: Subject, bounds: Bounds, sweeps: Sequence[Sweep] = S
             schedule, cn, df = sweep.setting(value)
             t = np.linspace(0.0, df, points)
             x = float(analytic.com_position(com_norm=cn, bounds=bounds))
-            kw = dict(subject=subject, bounds=bounds, schedule=schedule, t=t, x=x)
+            kw = {"subject": subject, "bounds": bounds, "schedule": schedule, "t": t, "x": x}
             nsh = analytic.boundaries(model="nsh", **kw).upper
             sh = analytic.boundaries(model="sh", **kw).upper
             err = (nsh - sh) / omega * 1000.0

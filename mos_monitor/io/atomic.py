@@ -11,8 +11,6 @@ import time
 from typing import Optional, Sequence
 
 
-
-
 class OutputError(Exception):
     """An output that exists or cannot be written."""
 

@@ -54,8 +54,8 @@ class ChildError(RuntimeError):
     """A bug in a child process (exit 1); the message holds the child's traceback."""
 
 
-def child_outcome(status: Optional[tuple], exitcode: Optional[int], what: str, path: Path
-                   ) -> None:
+def child_outcome(status: Optional[tuple], exitcode: Optional[int], what: str,
+                  path: Path) -> None:
     """Raise for a child that did not end well: :class:`OutputError` for a write error or a
     child killed, KeyboardInterrupt for one stopped by SIGINT/SIGTERM (the run is being
     stopped), :class:`ChildError` for a bug."""

@@ -107,10 +107,10 @@ class _ChunkPacker:
         chunk = getattr(storage, "chunk", None)
         return (type(storage).__name__ == "McapWriter"
                 and all(hasattr(storage, a) for a in ("bio", "chunks", "channel_stats",
-                                                     "message_start_time", "message_end_time",
-                                                     "close_chunk", "compression", "compressor"))
+                                                      "message_start_time", "message_end_time",
+                                                      "close_chunk", "compression", "compressor"))
                 and all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time",
-                                                   "message_end_time"))
+                                                    "message_end_time"))
                 and all(hasattr(writer, a) for a in ("counts", "min_timestamp", "max_timestamp"))
                 and getattr(writer, "compression_mode", None) is not None
                 and getattr(writer.compression_mode, "name", "") in ("NONE", "STORAGE"))

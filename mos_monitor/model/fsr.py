@@ -191,7 +191,7 @@ def nsh_minus_sh(
         >>> round(float(d) * 1000, 1)
         3.7
     """
-    kw = dict(subject=subject, bounds=bounds, schedule=schedule, t=t, x=x)
+    kw = {"subject": subject, "bounds": bounds, "schedule": schedule, "t": t, "x": x}
     omega = velocity_scale(subject=subject)
     return (boundaries(model="nsh", **kw).upper - boundaries(model="sh", **kw).upper) / omega
 

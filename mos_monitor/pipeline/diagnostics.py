@@ -94,7 +94,7 @@ class DiagnosticsReporter:
         """
         if self._monitor_id != id(monitor):
             self._monitor_id = id(monitor)
-            self._received = {k: 0 for k in monitor.received}
+            self._received = dict.fromkeys(monitor.received, 0)
             self._published = 0
         elapsed = max(elapsed_s, 1e-9)
         new = {k: monitor.received[k] - self._received.get(k, 0) for k in monitor.received}

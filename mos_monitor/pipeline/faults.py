@@ -44,7 +44,6 @@ FAULTS: dict[str, str] = {
 }
 
 
-
 @dataclass
 class Fault:
     """Count and last occurrence of one kind of bad input."""

@@ -25,6 +25,7 @@ Vector3 = Sequence[float]
 #: computed at once (as if its deadline had passed).
 MAX_WAITING = 1000
 
+
 def _finite(*vectors: Vector3) -> bool:
     """True if every component is finite.
 

@@ -9,6 +9,7 @@ from typing import Optional
 from ..model import ModelMargins, MODELS
 from ..model.perturbation import PerturbationProfile
 
+
 class Debounce:
     """A flag that follows ``value`` only after ``n`` consecutive samples agree."""
 

@@ -7,6 +7,7 @@ from typing import Optional, Sequence
 
 Vector3 = Sequence[float]
 
+
 class VelocityEstimator:
     """Causal CoM velocity from positions: backward difference, then a first-order low-pass.
 

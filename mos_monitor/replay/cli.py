@@ -25,6 +25,7 @@ from ..ros.rosconfig import describe, params_files, read, split_ros_args
 
 
 class _Parser(argparse.ArgumentParser):
+
     def error(self, message: str) -> None:  # exit 2 with one line, no traceback
         raise UsageError(message)
 

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 
-
-
-
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_OUTPUT = 0, 1, 2, 3, 4, 5
 EXIT_INTERRUPTED = 130
 
@@ -34,4 +31,3 @@ class UsageError(Exception):
 
 class InputError(Exception):
     """An input bag that cannot be used (exit 4)."""
-

@@ -38,9 +38,9 @@ MAX_ROWS = 8192
 
 #: Line styles, after the paper: Hof grey, NSh dotted, Sh solid (bold).
 STYLES = {
-    "hof": dict(color="0.6", linestyle="-", linewidth=1.6, label="Hof et al. (2005)"),
-    "nsh": dict(color="k", linestyle=":", linewidth=2.0, label="NSh"),
-    "sh": dict(color="k", linestyle="-", linewidth=1.2, label="Sh"),
+    "hof": {"color": "0.6", "linestyle": "-", "linewidth": 1.6, "label": "Hof et al. (2005)"},
+    "nsh": {"color": "k", "linestyle": ":", "linewidth": 2.0, "label": "NSh"},
+    "sh": {"color": "k", "linestyle": "-", "linewidth": 1.2, "label": "Sh"},
 }
 
 

@@ -45,6 +45,8 @@ from ..pipeline.settings import (
 #: A backward jump of ROS time larger than this (a looped bag, /clock restarted) resets the
 #: monitor: its buffers, filters and trial belong to the time line that was left.
 CLOCK_JUMP_BACK_S = 0.1
+
+
 def input_qos(reliable: bool) -> QoSProfile:
     """QoS of the com and platform subscriptions.
 
@@ -467,6 +469,7 @@ def _status_msg(record: StatusRecord, hardware_id: str) -> DiagnosticStatus:
 # -- the process ------------------------------------------------------------------------------
 
 class _OptionParser(argparse.ArgumentParser):
+
     def error(self, message: str) -> None:  # exit 2 with one line, from main
         raise rosconfig.CommandLineError(
             "command line", f"{message} (ROS arguments go after --ros-args)")

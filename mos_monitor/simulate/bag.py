@@ -20,6 +20,7 @@ from .defaults import (
 )
 from .trial import simulate_trial, SimulatedTrial
 
+
 def _odometry(types, stamp_ns: int, child: str, pos: np.ndarray, vel: np.ndarray,
               pose_cov: np.ndarray, twist_cov: np.ndarray):
     from ..io.bagwrite import header

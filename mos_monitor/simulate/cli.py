@@ -24,11 +24,13 @@ from .defaults import (
 from .trial import perturbed_axes, simulate_session
 from ..model import AXES, ConfigurationError, load_profiles, Subject
 
+
 class _UsageError(Exception):
     pass
 
 
 class _Parser(argparse.ArgumentParser):
+
     def error(self, message: str) -> None:  # never exit from inside parse_args
         raise _UsageError(message)
 
@@ -86,8 +88,6 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the profiles and exit")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     return p
-
-
 
 
 def describe(trial) -> str:

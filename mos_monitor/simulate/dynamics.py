@@ -30,6 +30,7 @@ import numpy as np
 from .defaults import default_subject, SIM_DT, TORQUE_MODELS
 from ..model import AxisSchedule, Bounds, ConfigurationError, G, Subject
 
+
 @dataclass(frozen=True)
 class ControllerParams:
     """The balance controller of the simulated person.
@@ -79,7 +80,6 @@ class SteppingParams:
     min_length: float = 0.15
     max_length: float = 0.80
     fall_angle: float = 1.0
-
 
 
 class _Pendulum:

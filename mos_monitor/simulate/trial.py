@@ -28,6 +28,7 @@ from .defaults import (
 from .dynamics import _simulate_axis, ControllerParams, SteppingParams
 from ..model import AXES, Bounds, ConfigurationError, load_profiles, PerturbationProfile, Subject
 
+
 @dataclass
 class SimulatedTrial:
     """One simulated trial: what the motion capture recorded and the simulated truth.
@@ -119,7 +120,6 @@ class SimulatedTrial:
         k = LAB_AXIS[axis]
         return (self.com_position[:, k] - self.platform_position[:, k],
                 self.com_velocity[:, k] - self.platform_velocity[:, k])
-
 
 
 # A whole trial.
