@@ -80,8 +80,11 @@ def load_configuration(params_files: Sequence[str],
     from ``profiles_files`` if given (later files win), else the parameters' ``profiles_file``
     over the package's ``config/fsr_profiles.yaml``.
 
-    Raises:
-        ConfigurationError: naming the parameter or profiles-file field that is wrong.
+    Raises
+    ------
+    ConfigurationError
+        Naming the parameter or profiles-file field that is wrong.
+
     """
     from ..ros import rosconfig
     files = list(params_files) or [str(package_config_dir() / "mos_monitor.yaml")]

@@ -39,12 +39,19 @@ def map_columns(models: Sequence[str] = MODELS) -> list[str]:
 class FsrMap:
     """The analytic FSR edges of every model on a grid of times × CoM positions.
 
-    Attributes:
-        times: initial times, s (trial time, as in the profile).
-        com_norms: normalized CoM positions (μmax − x)/ℓ_BoS.
-        x: the CoM positions, m.
-        upper, lower: per model, v+ and v− (m/s) of shape (len(times), len(com_norms)).
-        omega: ω = √(g/ℓ), the paper's velocity normalization, 1/s.
+    Attributes
+    ----------
+    times
+        Initial times, s (trial time, as in the profile).
+    com_norms
+        Normalized CoM positions (μmax − x)/ℓ_BoS.
+    x
+        The CoM positions, m.
+    upper, lower
+        Per model, v+ and v− (m/s) of shape (len(times), len(com_norms)).
+    omega
+        ω = √(g/ℓ), the paper's velocity normalization, 1/s.
+
     """
 
     times: np.ndarray
@@ -128,19 +135,31 @@ def verify(*, subject: Subject, bounds: Bounds, schedules: Mapping[str, AxisSche
            progress: Optional[Progress] = None) -> list[VerifyRow]:
     """The upper FSR edge, analytic against optimal control, on the paper's grid.
 
-    Args:
-        subject, bounds: the person and the static BoS on the schedules' axis.
-        schedules: the perturbations to check, by profile name.
-        models: models to check (``nsh``, ``sh``; ``hof`` works too).
-        transcription: how the linear programs are discretized.
-        com_norms: normalized CoM positions.
-        time_steps: initial times per schedule, from its first to its last acceleration.
-        jobs: processes.
-        progress: advanced by one per linear program.
+    Parameters
+    ----------
+    subject, bounds
+        The person and the static BoS on the schedules' axis.
+    schedules
+        The perturbations to check, by profile name.
+    models
+        Models to check (``nsh``, ``sh``; ``hof`` works too).
+    transcription
+        How the linear programs are discretized.
+    com_norms
+        Normalized CoM positions.
+    time_steps
+        Initial times per schedule, from its first to its last acceleration.
+    jobs
+        Processes.
+    progress
+        Advanced by one per linear program.
 
-    Returns:
+    Returns
+    -------
+    list[VerifyRow]
         One :class:`VerifyRow` per profile, model, time and CoM position (in that nesting),
         with error_mm = (numerical − analytic)/Ω in mm (Ω of the model: ω or ω1).
+
     """
     norms = np.asarray(com_norms, dtype=float)
     x0s = tuple(analytic.com_position(com_norm=norms, bounds=bounds).tolist())

@@ -61,12 +61,18 @@ class SolverError(RuntimeError):
 class Transcription:
     """How the optimal-control problem becomes a linear program.
 
-    Attributes:
-        scheme: ``"exact"`` or ``"euler"`` (module docstring).
-        dt: largest step, s.
-        tail: the horizon ends this long after max(t0, the last planned acceleration), s.
-        final_time: instead of ``tail``, a fixed end of the horizon, s after the first planned
-            acceleration (the paper's t_f = 2–3 s with its onset at 0).
+    Attributes
+    ----------
+    scheme
+        ``"exact"`` or ``"euler"`` (module docstring).
+    dt
+        Largest step, s.
+    tail
+        The horizon ends this long after max(t0, the last planned acceleration), s.
+    final_time
+        Instead of ``tail``, a fixed end of the horizon, s after the first planned
+        acceleration (the paper's t_f = 2–3 s with its onset at 0).
+
     """
 
     scheme: str = "exact"
@@ -117,12 +123,19 @@ class AnklePendulum:
     w = (u, a): the ankle torque as u = τ/(m·g) (m; a torque scaled to a length, which keeps
     the linear program well conditioned) and the platform acceleration a = ẍb (m/s²).
 
-    Attributes:
-        body_mass: m, body mass without the feet, kg.
-        feet_mass: m_f, kg.
-        ell: ℓ, ankle to CoM, m.
-        ankle_height: h, m.
-        g: gravitational acceleration, m/s².
+    Attributes
+    ----------
+    body_mass
+        m, body mass without the feet, kg.
+    feet_mass
+        m_f, kg.
+    ell
+        ℓ, ankle to CoM, m.
+    ankle_height
+        h, m.
+    g
+        Gravitational acceleration, m/s².
+
     """
 
     body_mass: float
@@ -165,12 +178,22 @@ class AnklePendulum:
 class Solution(NamedTuple):
     """An optimal trajectory.
 
-    Attributes:
-        v0: the optimal initial velocity, m/s (the FSR edge).
-        t: node times, s.  x, v: CoM position (m) and velocity (m/s) at the nodes.
-        cop_t: times at which the CoP is bounded, s, in time order (``exact``: each node once
-            per adjacent step, the end of one step before the start of the next).
-        cop: the CoP there, m.  torque: the ankle torque there, N·m.
+    Attributes
+    ----------
+    v0
+        The optimal initial velocity, m/s (the FSR edge).
+    t
+        Node times, s.
+    x, v
+        CoM position (m) and velocity (m/s) at the nodes.
+    cop_t
+        Times at which the CoP is bounded, s, in time order (``exact``: each node once
+        per adjacent step, the end of one step before the start of the next).
+    cop
+        The CoP there, m.
+    torque
+        The ankle torque there, N·m.
+
     """
 
     v0: float
@@ -201,27 +224,35 @@ class _Program(NamedTuple):
 class FsrSolver:
     """The numerical FSR edges of one model, subject, BoS and schedule.
 
-    Args:
-        subject: the person (m, m_f, ℓ, h are used; g is :data:`~mos_monitor.model.G`).
-        bounds: static BoS bounds on this axis, m (the CoP and the final CoM stay inside).
-        schedule: the planned platform acceleration on this axis (ignored for ``hof``).
-        model: ``"nsh"``, ``"sh"`` or ``"hof"``.
-        transcription: how to discretize (default :data:`ACCURATE`).
+    Parameters
+    ----------
+    subject
+        The person (m, m_f, ℓ, h are used; g is :data:`~mos_monitor.model.G`).
+    bounds
+        Static BoS bounds on this axis, m (the CoP and the final CoM stay inside).
+    schedule
+        The planned platform acceleration on this axis (ignored for ``hof``).
+    model
+        ``"nsh"``, ``"sh"`` or ``"hof"``.
+    transcription
+        How to discretize (default :data:`ACCURATE`).
 
-    Example:
-        The paper's condition ii, Sh, CoM halfway along the foot at the onset: the linear
-        program and the closed form agree to a fraction of a micrometre per second.
+    Examples
+    --------
+    The paper's condition ii, Sh, CoM halfway along the foot at the onset: the linear
+    program and the closed form agree to a fraction of a micrometre per second.
 
-        >>> from mos_monitor.model import Subject, Bounds, pulses_from_pairs
-        >>> from mos_monitor.model.fsr import boundaries
-        >>> subject, bos = Subject.from_measurements(1.75, 70.0), Bounds(0.20, -0.06)
-        >>> sim_ii = pulses_from_pairs([(0, .3, -1), (.3, .6, 1)])
-        >>> solver = FsrSolver(subject=subject, bounds=bos, schedule=sim_ii, model="sh")
-        >>> round(solver.boundary(x0=0.07, t0=0.0), 6)
-        0.253029
-        >>> round(float(boundaries(subject=subject, bounds=bos, schedule=sim_ii, model="sh",
-        ...                        t=0.0, x=0.07).upper), 6)
-        0.253029
+    >>> from mos_monitor.model import Subject, Bounds, pulses_from_pairs
+    >>> from mos_monitor.model.fsr import boundaries
+    >>> subject, bos = Subject.from_measurements(1.75, 70.0), Bounds(0.20, -0.06)
+    >>> sim_ii = pulses_from_pairs([(0, .3, -1), (.3, .6, 1)])
+    >>> solver = FsrSolver(subject=subject, bounds=bos, schedule=sim_ii, model="sh")
+    >>> round(solver.boundary(x0=0.07, t0=0.0), 6)
+    0.253029
+    >>> round(float(boundaries(subject=subject, bounds=bos, schedule=sim_ii, model="sh",
+    ...                        t=0.0, x=0.07).upper), 6)
+    0.253029
+
     """
 
     def __init__(self, *, subject: Subject, bounds: Bounds, schedule: AxisSchedule, model: str,
@@ -250,8 +281,11 @@ class FsrSolver:
     def solve(self, *, x0: float, t0: float, side: str = "upper") -> Solution:
         """The optimal trajectory from x0 (m, platform frame) at trial time t0 (s).
 
-        Raises:
-            SolverError: HiGHS found no optimum.
+        Raises
+        ------
+        SolverError
+            HiGHS found no optimum.
+
         """
         from scipy.optimize import linprog
 

@@ -22,11 +22,17 @@ class Progress:
     Silent unless ``stream`` is a terminal and ``enabled`` (``--quiet`` turns it off); a
     redirected stderr (a log file, CI) gets nothing, not a stream of carriage returns.
 
-    Args:
-        total: number of units (linear programs) to do.
-        label: what is being done.
-        stream: where to draw (default ``sys.stderr``).
-        enabled: False keeps it silent whatever the stream.
+    Parameters
+    ----------
+    total
+        Number of units (linear programs) to do.
+    label
+        What is being done.
+    stream
+        Where to draw (default ``sys.stderr``).
+    enabled
+        False keeps it silent whatever the stream.
+
     """
 
     def __init__(self, total: int, label: str, *, stream: Optional[TextIO] = None,
@@ -77,12 +83,19 @@ def run_all(func: Callable[[T], R], tasks: Sequence[T], *, jobs: int = 1,
             weight: Callable[[T], int] = lambda task: 1) -> list[R]:
     """``[func(task) for task in tasks]``, on ``jobs`` processes, in task order.
 
-    Args:
-        func: a module-level function (it is pickled to the workers).
-        tasks: picklable arguments, one per call.
-        jobs: processes; 1 runs here, in this process.
-        progress: advanced by ``weight(task)`` as each task finishes.
-        weight: units of ``progress`` per task (e.g. its number of linear programs).
+    Parameters
+    ----------
+    func
+        A module-level function (it is pickled to the workers).
+    tasks
+        Picklable arguments, one per call.
+    jobs
+        Processes; 1 runs here, in this process.
+    progress
+        Advanced by ``weight(task)`` as each task finishes.
+    weight
+        Units of ``progress`` per task (e.g. its number of linear programs).
+
     """
     results: list[R] = []
     if jobs <= 1 or len(tasks) <= 1:

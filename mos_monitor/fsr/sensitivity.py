@@ -29,9 +29,11 @@ MAGNITUDE, DURATION, DELAY, COM_NORM = 1.0, 0.3, 0.0, 0.5
 def two_pulses(*, magnitude: float, duration: float, delay: float) -> AxisSchedule:
     """Table 3's backward translation: −magnitude on [0, d), +magnitude on [d + δ, 2d + δ).
 
-    Example:
-        >>> two_pulses(magnitude=1.0, duration=0.3, delay=0.2).pulses
-        (Pulse(start=0.0, end=0.3, accel=-1.0), Pulse(start=0.5, end=0.8, accel=1.0))
+    Examples
+    --------
+    >>> two_pulses(magnitude=1.0, duration=0.3, delay=0.2).pulses
+    (Pulse(start=0.0, end=0.3, accel=-1.0), Pulse(start=0.5, end=0.8, accel=1.0))
+
     """
     if duration <= 0.0:
         return AxisSchedule()
@@ -83,9 +85,12 @@ def sensitivity(*, subject: Subject, bounds: Bounds, sweeps: Sequence[Sweep] = S
                 points: int = POINTS) -> list[SensitivityRow]:
     """Every sweep's NSh − Sh difference at ``points`` times in [0, Df] per setting.
 
-    Returns:
+    Returns
+    -------
+    list[SensitivityRow]
         Rows in sweep, value, time order; error_mm = (v+_NSh − v+_Sh)/ω in mm (> 0: NSh
         overestimates the upper edge).
+
     """
     omega = analytic.velocity_scale(subject=subject)
     rows = []

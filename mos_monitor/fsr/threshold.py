@@ -31,10 +31,15 @@ MAX_LPS = 12
 class SolverThreshold(NamedTuple):
     """The scale found by optimal control, and what it cost.
 
-    Attributes:
-        scale: the factor at which the solver's FSR edge at the state is zero.
-        edge_mm: that edge (velocity / Ω, mm) at ``scale``: how close the search came to 0.
-        lps: linear programs solved.
+    Attributes
+    ----------
+    scale
+        The factor at which the solver's FSR edge at the state is zero.
+    edge_mm
+        That edge (velocity / Ω, mm) at ``scale``: how close the search came to 0.
+    lps
+        Linear programs solved.
+
     """
 
     scale: float
@@ -47,15 +52,25 @@ def solver_threshold(*, subject: Subject, bounds: Bounds, schedule: AxisSchedule
                      transcription: Transcription = ACCURATE) -> SolverThreshold:
     """The scale s at which the optimal-control FSR edge at (x, v = 0, t) reaches zero.
 
-    Args:
-        subject, bounds, schedule, model: as for :class:`~mos_monitor.fsr.ocp.FsrSolver`.
-        x: CoM position, m.  t: trial time of the state, s.
-        side: ``"forward"`` (the upper edge v+ falls to 0) or ``"backward"`` (v− rises to 0).
-        guess: a starting scale (the analytic one); the search starts from 0 and ``guess``.
-        transcription: of the linear programs.
+    Parameters
+    ----------
+    subject, bounds, schedule, model
+        As for :class:`~mos_monitor.fsr.ocp.FsrSolver`.
+    x
+        CoM position, m.
+    t
+        Trial time of the state, s.
+    side
+        ``"forward"`` (the upper edge v+ falls to 0) or ``"backward"`` (v− rises to 0).
+    guess
+        A starting scale (the analytic one); the search starts from 0 and ``guess``.
+    transcription
+        Of the linear programs.
 
-    Returns:
-        :class:`SolverThreshold`.
+    Returns
+    -------
+    SolverThreshold
+
     """
     lp_side = "upper" if side == "forward" else "lower"
     omega = PendulumConstants.for_model(model, subject).omega
@@ -93,14 +108,23 @@ class ThresholdTask:
 class ThresholdRow(NamedTuple):
     """One line of the threshold table.
 
-    Attributes:
-        profile, axis, model: what it is for.
-        com_m: the CoM position standing still, m (platform frame, along the axis).
-        scale: the analytic threshold (``inf``: never; 0: already outside the FSR).
-        side: ``forward``/``backward`` (``left``/``right`` on the frontal axis), or ``""``.
-        t_s: the onset, s.
-        solver_scale: the optimal-control threshold, or NaN when not checked or not finite.
-        solver_lps: linear programs it took.
+    Attributes
+    ----------
+    profile, axis, model
+        What it is for.
+    com_m
+        The CoM position standing still, m (platform frame, along the axis).
+    scale
+        The analytic threshold (``inf``: never; 0: already outside the FSR).
+    side
+        ``forward``/``backward`` (``left``/``right`` on the frontal axis), or ``""``.
+    t_s
+        The onset, s.
+    solver_scale
+        The optimal-control threshold, or NaN when not checked or not finite.
+    solver_lps
+        Linear programs it took.
+
     """
 
     profile: str

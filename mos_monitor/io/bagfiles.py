@@ -34,14 +34,22 @@ class BagError(Exception):
 class Layout:
     """The storage files of a bag, and what its metadata.yaml says about them.
 
-    Attributes:
-        files: the storage files, in order (``.mcap``, ``.db3``, or either with ``.zstd``).
-        counts: messages per topic that metadata.yaml lists (empty without it).
-        compression: rosbag2's compression mode, ``file``, ``message``, or "" (none, or not
-            known without metadata.yaml).
-        metadata: whether a metadata.yaml was read.
-        notes: what is irregular but costs nothing.
-        problems: what may have cost messages (a listed file missing).
+    Attributes
+    ----------
+    files
+        The storage files, in order (``.mcap``, ``.db3``, or either with ``.zstd``).
+    counts
+        Messages per topic that metadata.yaml lists (empty without it).
+    compression
+        rosbag2's compression mode, ``file``, ``message``, or "" (none, or not
+        known without metadata.yaml).
+    metadata
+        Whether a metadata.yaml was read.
+    notes : list[str]
+        What is irregular but costs nothing.
+    problems : list[str]
+        What may have cost messages (a listed file missing).
+
     """
 
     files: list[Path]
@@ -87,8 +95,11 @@ def layout(path: Path) -> Layout:
     A file is its own; a directory's come from metadata.yaml or, without a usable one, are its
     ``.mcap``/``.db3`` files in split order.
 
-    Raises:
-        BagError: a directory with no storage file in it.
+    Raises
+    ------
+    BagError
+        A directory with no storage file in it.
+
     """
     if path.is_file():
         return Layout([path])
@@ -127,8 +138,11 @@ def plain_copy(file: Path, tmp: Callable[[], Path]) -> tuple[Path, str, str]:
     (rosbag2's file compression) is decompressed into ``tmp()``, as far as it goes; a file
     that is neither ``.mcap`` nor ``.db3`` is linked there under a ``.mcap`` name.
 
-    Raises:
-        BagError: ``tmp()`` has no room for the decompressed file.
+    Raises
+    ------
+    BagError
+        ``tmp()`` has no room for the decompressed file.
+
     """
     if file.suffix in STORAGE_SUFFIXES:
         return file, str(file), ""
@@ -184,8 +198,11 @@ def discover_bags(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
     (recursively, sorted by name) for bags. The order is deterministic: arguments in order,
     each directory's bags sorted by path.
 
-    Raises:
-        BagError: an argument does not exist, or a directory holds no bag.
+    Raises
+    ------
+    BagError
+        An argument does not exist, or a directory holds no bag.
+
     """
     out: list[Path] = []
     for arg in paths:

@@ -37,12 +37,18 @@ ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"            # a CDR payload starts with 0x00, ne
 class TopicInfo:
     """A topic of the bag.
 
-    Attributes:
-        name: topic name.
-        msgtype: ROS type, e.g. ``nav_msgs/msg/Odometry``.
-        encoding: message encoding (``cdr`` for rosbag2).
-        count: messages the bag holds for it (from its index, or counted by the salvage
-            survey); None if unknown.
+    Attributes
+    ----------
+    name
+        Topic name.
+    msgtype
+        ROS type, e.g. ``nav_msgs/msg/Odometry``.
+    encoding
+        Message encoding (``cdr`` for rosbag2).
+    count
+        Messages the bag holds for it (from its index, or counted by the salvage
+        survey); None if unknown.
+
     """
 
     name: str
@@ -163,8 +169,11 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
     ``message`` are undone here, file by file, so that a bag whose files are partly whole and
     partly cut (a crashed split recording, without metadata.yaml) is read the same way.
 
-    Raises:
-        BagError: the path does not exist, or nothing in it can be read.
+    Raises
+    ------
+    BagError
+        The path does not exist, or nothing in it can be read.
+
     """
     path = Path(path)
     if not path.exists():

@@ -31,23 +31,37 @@ Message = tuple[str, str, int, bytes]       # topic, msgtype, log_time_ns, raw C
 class ReadReport:
     """What reading a bag gave, filled by :func:`open_bag` and while :meth:`Bag.messages` runs.
 
-    Attributes:
-        path: the bag.
-        mode: ``indexed`` (every file read by rosbags through its index), ``scan`` (some file
-            read front to back: salvage, or a file rosbags cannot read) or ``sqlite3``.
-        messages: messages yielded per topic (all topics the iteration selected).
-        expected: messages the bag holds per topic according to its index, the salvage survey,
-            or its ``metadata.yaml`` if that lists more; compare with ``messages``.
-        first_ns, last_ns: first and last log time yielded.
-        stopped_at: (file, byte offset) where reading of a file stopped early, or None.
-        stop_reason: why it stopped there.
-        file_sizes: size in bytes of each file read front to back.
-        losses: chunks that could not be read.
-        problems: every other irregularity that may have cost messages, as text.
-        notes: irregularities that cost nothing (e.g. a damaged summary section whose data
-            section was read in full), as text.
-        complete: True when nothing was lost: every file read to its end, no chunk lost, no
-            problem.
+    Attributes
+    ----------
+    path
+        The bag.
+    mode
+        ``indexed`` (every file read by rosbags through its index), ``scan`` (some file
+        read front to back: salvage, or a file rosbags cannot read) or ``sqlite3``.
+    messages
+        Messages yielded per topic (all topics the iteration selected).
+    expected
+        Messages the bag holds per topic according to its index, the salvage survey,
+        or its ``metadata.yaml`` if that lists more; compare with ``messages``.
+    first_ns, last_ns
+        First and last log time yielded.
+    stopped_at
+        (file, byte offset) where reading of a file stopped early, or None.
+    stop_reason
+        Why it stopped there.
+    file_sizes
+        Size in bytes of each file read front to back.
+    losses
+        Chunks that could not be read.
+    problems : list[str]
+        Every other irregularity that may have cost messages, as text.
+    notes : list[str]
+        Irregularities that cost nothing (e.g. a damaged summary section whose data
+        section was read in full), as text.
+    complete
+        True when nothing was lost: every file read to its end, no chunk lost, no
+        problem.
+
     """
 
     path: str

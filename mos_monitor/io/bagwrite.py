@@ -110,14 +110,22 @@ def make_qos(*, reliable: bool = True, transient_local: bool = False, depth: int
 class BagWriter:
     """Write one rosbag2 MCAP bag directory atomically.
 
-    Args:
-        path: the bag directory to create (its ``.mcap`` file is named after it).
-        force: replace an existing ``path`` (only once the new bag is complete).
-        compression: ``None`` (default) or ``"zstd"`` (MCAP chunk compression).
+    Parameters
+    ----------
+    path
+        The bag directory to create (its ``.mcap`` file is named after it).
+    force
+        Replace an existing ``path`` (only once the new bag is complete).
+    compression
+        ``None`` (default) or ``"zstd"`` (MCAP chunk compression).
 
-    Raises:
-        OutputExistsError: ``path`` exists and ``force`` is false.
-        BagWriteError: the parent directory cannot be created or written.
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+    BagWriteError
+        The parent directory cannot be created or written.
+
     """
 
     def __init__(
@@ -199,11 +207,18 @@ class BagWriter:
     ) -> None:
         """Declare a topic. Adding the same topic with the same type again is a no-op.
 
-        Args:
-            topic: absolute topic name, e.g. ``/com``.
-            msgtype: ROS 2 type name, e.g. ``nav_msgs/msg/Odometry``.
-            qos: offered QoS profiles to record; default one reliable profile, volatile unless
-                ``transient_local`` is true.
+        Parameters
+        ----------
+        topic
+            Absolute topic name, e.g. ``/com``.
+        msgtype
+            ROS 2 type name, e.g. ``nav_msgs/msg/Odometry``.
+        qos
+            Offered QoS profiles to record; default one reliable profile, volatile unless
+            ``transient_local`` is true.
+        transient_local
+            Without ``qos``: offer a transient-local (latched) profile instead of a volatile one.
+
         """
         writer = self._require_open()
         if not topic.startswith("/"):
@@ -248,9 +263,12 @@ class BagWriter:
     def close(self) -> Path:
         """Finish the bag and move it into place; returns the final path.
 
-        Raises:
-            OutputExistsError: ``path`` appeared meanwhile and ``force`` is false (the new bag
-                is discarded).
+        Raises
+        ------
+        OutputExistsError
+            ``path`` appeared meanwhile and ``force`` is false (the new bag
+            is discarded).
+
         """
         writer = self._require_open()
         try:

@@ -38,19 +38,28 @@ class _Damaged(Exception):
 class Verdict:
     """What :func:`check` found.
 
-    Attributes:
-        trusted: the summary describes the data section and every message lies in an indexed
-            chunk: a reader that trusts the summary (rosbags) gets every message.
-        reason: why not; when trusted, damage found outside the indexed chunks (what lay
-            there, if anything, is lost); "" if none.
-        damaged: the file is damaged (cut off, a summary that disagrees with the data); False
-            for a file that is only outside what rosbags reads (unindexed, unchunked).
-        channels: the summary's channels, by id (when trusted).
-        counts: messages per channel id that the indexed chunks hold (when trusted).
-        span: first and last log time of the indexed chunks (when trusted).
-        succession: messages per channel id of each chunk in file order, when trusted, the data
-            section's framing is whole, and each chunk's messages come at or after the previous
-            chunk's (then reading front to back, chunk by chunk, is reading in log-time order).
+    Attributes
+    ----------
+    trusted
+        The summary describes the data section and every message lies in an indexed
+        chunk: a reader that trusts the summary (rosbags) gets every message.
+    reason
+        Why not; when trusted, damage found outside the indexed chunks (what lay
+        there, if anything, is lost); "" if none.
+    damaged
+        The file is damaged (cut off, a summary that disagrees with the data); False
+        for a file that is only outside what rosbags reads (unindexed, unchunked).
+    channels
+        The summary's channels, by id (when trusted).
+    counts
+        Messages per channel id that the indexed chunks hold (when trusted).
+    span
+        First and last log time of the indexed chunks (when trusted).
+    succession
+        Messages per channel id of each chunk in file order, when trusted, the data
+        section's framing is whole, and each chunk's messages come at or after the previous
+        chunk's (then reading front to back, chunk by chunk, is reading in log-time order).
+
     """
 
     trusted: bool
@@ -242,8 +251,11 @@ def check(path: Path) -> Verdict:
     declarations (in the first chunks). Cheap: a few bytes per record, plus the chunks that
     declare channels.
 
-    Raises:
-        salvage.Unreadable: the file is not an MCAP with a header record.
+    Raises
+    ------
+    salvage.Unreadable
+        The file is not an MCAP with a header record.
+
     """
     f, size, data_start, profile = open_mcap(path)
     with f:

@@ -62,8 +62,11 @@ class ChannelInfo:
 def open_mcap(path: Path) -> tuple[BinaryIO, int, int, str]:
     """Open an MCAP file for reading: (file, size, offset of its first data record, profile).
 
-    Raises:
-        Unreadable: no such readable file, or not an MCAP with a header record.
+    Raises
+    ------
+    Unreadable
+        No such readable file, or not an MCAP with a header record.
+
     """
     try:
         f = open(path, "rb")
@@ -187,16 +190,26 @@ class _Segment:
 class Survey:
     """One front-to-back pass over an MCAP file (see :func:`survey`).
 
-    Attributes:
-        file: the file.
-        channels: the channels its data section declares, by id.
-        counts: readable messages per channel id.
-        span: first and last log time of the readable messages, or None.
-        losses: chunks (or parts of chunks) that could not be read.
-        problems: other irregularities, as text (e.g. messages on undeclared channels).
-        stopped_at: byte offset where reading stopped before the end of the data section, or
-            None if it reached the data-end record.
-        stop_reason: why it stopped there.
+    Attributes
+    ----------
+    file
+        The file.
+    channels
+        The channels its data section declares, by id.
+    counts
+        Readable messages per channel id.
+    span
+        First and last log time of the readable messages, or None.
+    losses
+        Chunks (or parts of chunks) that could not be read.
+    problems
+        Other irregularities, as text (e.g. messages on undeclared channels).
+    stopped_at
+        Byte offset where reading stopped before the end of the data section, or
+        None if it reached the data-end record.
+    stop_reason
+        Why it stopped there.
+
     """
 
     file: str
@@ -220,14 +233,21 @@ def survey(path: Path, name: Optional[str] = None,
     is reported and skipped (the messages of it that are intact are kept), and reading goes on
     with the next record.
 
-    Args:
-        path: the file.
-        name: the file's name in the survey's texts (default: ``path``).
-        known: channels as a checked summary declares them, for messages whose declaration in
-            the data section is lost (it was in a damaged chunk).
+    Parameters
+    ----------
+    path
+        The file.
+    name
+        The file's name in the survey's texts (default: ``path``).
+    known
+        Channels as a checked summary declares them, for messages whose declaration in
+        the data section is lost (it was in a damaged chunk).
 
-    Raises:
-        Unreadable: the file is not an MCAP with a header record.
+    Raises
+    ------
+    Unreadable
+        The file is not an MCAP with a header record.
+
     """
     f, size, pos, _ = open_mcap(path)
     out = Survey(name or str(path))
@@ -323,12 +343,18 @@ def read(path: Path, found: Survey, channels: set[int],
     In ascending log time over the chunks (equal times in file order); messages outside chunks
     in the order the file holds them.
 
-    Args:
-        path: the file.
-        found: its survey.
-        channels: channel ids to read.
-        after: (log time, n): leave out every message before that log time and the first ``n``
-            at it (to go on where another reader of the same file stopped).
+    Parameters
+    ----------
+    path
+        The file.
+    found
+        Its survey.
+    channels
+        Channel ids to read.
+    after
+        (log time, n): leave out every message before that log time and the first ``n``
+        at it (to go on where another reader of the same file stopped).
+
     """
     with open(path, "rb") as f:
         def chunk(seg: _Segment):

@@ -14,10 +14,14 @@ from typing import Any
 class ConfigurationError(ValueError):
     """A value given to the model is unusable.
 
-    Attributes:
-        field: dotted name of the offending field, e.g. ``"subject.mass"`` or
-            ``"large_backward.sagittal.pulses[1].end"``.
-        reason: what is wrong with it and, where it helps, what to do.
+    Attributes
+    ----------
+    field
+        Dotted name of the offending field, e.g. ``"subject.mass"`` or
+        ``"large_backward.sagittal.pulses[1].end"``.
+    reason
+        What is wrong with it and, where it helps, what to do.
+
     """
 
     def __init__(self, field: str, reason: str) -> None:

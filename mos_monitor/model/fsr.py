@@ -36,9 +36,13 @@ PAPER_TIME_STEPS = 10
 class Boundaries(NamedTuple):
     """The two FSR edges at a set of states, m/s (platform frame).
 
-    Attributes:
-        upper: v+, the largest forward velocity that can be terminated.
-        lower: v−, the largest backward velocity (the most negative) that can be terminated.
+    Attributes
+    ----------
+    upper
+        v+, the largest forward velocity that can be terminated.
+    lower
+        v−, the largest backward velocity (the most negative) that can be terminated.
+
     """
 
     upper: np.ndarray
@@ -48,12 +52,17 @@ class Boundaries(NamedTuple):
 class StepThreshold(NamedTuple):
     """The smallest scale of a profile at which standing still leaves the FSR.
 
-    Attributes:
-        scale: the factor on every planned acceleration (≥ 0; ``inf`` if no scale does it,
-            0 if the state is outside the FSR without any perturbation).
-        side: ``"forward"`` (the state leaves through v+, the forward margin ξ+ turns
-            negative), ``"backward"`` (through v−), or ``""`` when ``scale`` is ``inf``.
-        t: the trial time at which the state was taken, s.
+    Attributes
+    ----------
+    scale
+        The factor on every planned acceleration (≥ 0; ``inf`` if no scale does it,
+        0 if the state is outside the FSR without any perturbation).
+    side
+        ``"forward"`` (the state leaves through v+, the forward margin ξ+ turns
+        negative), ``"backward"`` (through v−), or ``""`` when ``scale`` is ``inf``.
+    t
+        The trial time at which the state was taken, s.
+
     """
 
     scale: float
@@ -64,16 +73,23 @@ class StepThreshold(NamedTuple):
 def com_position(*, com_norm: np.ndarray | float, bounds: Bounds) -> np.ndarray:
     """CoM position x (m) from the paper's normalized position (μmax − x)/ℓ_BoS.
 
-    Args:
-        com_norm: normalized CoM position; 0 at the anterior bound μmax, 1 at μmin, > 1 behind.
-        bounds: static BoS bounds, m.
+    Parameters
+    ----------
+    com_norm
+        Normalized CoM position; 0 at the anterior bound μmax, 1 at μmin, > 1 behind.
+    bounds
+        Static BoS bounds, m.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         x = μmax − com_norm·(μmax − μmin), m.
 
-    Example:
-        >>> com_position(com_norm=[0.0, 0.5, 1.0], bounds=Bounds(0.20, -0.06)).round(3)
-        array([ 0.2 ,  0.07, -0.06])
+    Examples
+    --------
+    >>> com_position(com_norm=[0.0, 0.5, 1.0], bounds=Bounds(0.20, -0.06)).round(3)
+    array([ 0.2 ,  0.07, -0.06])
+
     """
     return bounds.upper - np.asarray(com_norm, dtype=float) * bounds.length
 
@@ -81,9 +97,11 @@ def com_position(*, com_norm: np.ndarray | float, bounds: Bounds) -> np.ndarray:
 def com_norm(*, x: np.ndarray | float, bounds: Bounds) -> np.ndarray:
     """The paper's normalized CoM position (μmax − x)/ℓ_BoS of a position ``x`` (m).
 
-    Example:
-        >>> float(com_norm(x=0.07, bounds=Bounds(0.20, -0.06)))
-        0.5
+    Examples
+    --------
+    >>> float(com_norm(x=0.07, bounds=Bounds(0.20, -0.06)))
+    0.5
+
     """
     return (bounds.upper - np.asarray(x, dtype=float)) / bounds.length
 
@@ -91,9 +109,11 @@ def com_norm(*, x: np.ndarray | float, bounds: Bounds) -> np.ndarray:
 def velocity_scale(*, subject: Subject) -> float:
     """ω = √(g/ℓ), 1/s: the paper's normalization of FSR velocities (v/ω, in m), every model.
 
-    Example:
-        >>> round(velocity_scale(subject=Subject.from_measurements(1.75, 70.0)), 4)
-        2.9206
+    Examples
+    --------
+    >>> round(velocity_scale(subject=Subject.from_measurements(1.75, 70.0)), 4)
+    2.9206
+
     """
     return PendulumConstants.for_model("nsh", subject).omega
 
@@ -109,28 +129,39 @@ def boundaries(
 ) -> Boundaries:
     """The FSR edges v±(t, x) = Ω·(μmax/min + Δ(t) − x) of one model, vectorized.
 
-    Args:
-        subject: the person (Ω and K of the model come from it).
-        bounds: static BoS bounds μmax/μmin on this axis, m.
-        schedule: the planned platform acceleration on this axis.
-        model: ``"hof"``, ``"nsh"`` or ``"sh"``.
-        t: trial times, s.
-        x: CoM positions relative to the platform, m; broadcast against ``t``.
+    Parameters
+    ----------
+    subject
+        The person (Ω and K of the model come from it).
+    bounds
+        Static BoS bounds μmax/μmin on this axis, m.
+    schedule
+        The planned platform acceleration on this axis.
+    model
+        ``"hof"``, ``"nsh"`` or ``"sh"``.
+    t
+        Trial times, s.
+    x
+        CoM positions relative to the platform, m; broadcast against ``t``.
 
-    Returns:
+    Returns
+    -------
+    Boundaries
         :class:`Boundaries` (m/s) of the broadcast shape of ``t`` and ``x``.
 
-    Example:
-        At the ankle (x = 0), the paper's large backward translation (onset 2 s) lowers the
-        forward edge from 0.58 to 0.23 m/s at its onset: both edges move by Ω·Δ(t).
+    Examples
+    --------
+    At the ankle (x = 0), the paper's large backward translation (onset 2 s) lowers the
+    forward edge from 0.58 to 0.23 m/s at its onset: both edges move by Ω·Δ(t).
 
-        >>> from mos_monitor.model import pulses_from_pairs
-        >>> s = Subject.from_measurements(1.75, 70.0)
-        >>> large_backward = pulses_from_pairs([(2.0, 2.3, -3.0), (2.3, 2.6, 3.0)])
-        >>> b = boundaries(subject=s, bounds=Bounds(0.20, -0.06), schedule=large_backward,
-        ...                model="nsh", t=[0.0, 2.0], x=0.0)
-        >>> b.upper.round(3), b.lower.round(3)
-        (array([0.583, 0.234]), array([-0.176, -0.525]))
+    >>> from mos_monitor.model import pulses_from_pairs
+    >>> s = Subject.from_measurements(1.75, 70.0)
+    >>> large_backward = pulses_from_pairs([(2.0, 2.3, -3.0), (2.3, 2.6, 3.0)])
+    >>> b = boundaries(subject=s, bounds=Bounds(0.20, -0.06), schedule=large_backward,
+    ...                model="nsh", t=[0.0, 2.0], x=0.0)
+    >>> b.upper.round(3), b.lower.round(3)
+    (array([0.583, 0.234]), array([-0.176, -0.525]))
+
     """
     c = PendulumConstants.for_model(model, subject)
     t = np.asarray(t, dtype=float)
@@ -145,23 +176,31 @@ def paper_grid(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The grid of the paper's FSR figures: initial times and normalized CoM positions.
 
-    Args:
-        schedule: the perturbation; its times run from its first to its last acceleration
-            (A0 to Df for the paper's two pulses) in ``time_steps`` equal steps.
-        time_steps: number of steps (the paper: tenths, 10).
-        com_norms: normalized CoM positions (the paper: 0, 0.25, ..., 1.5).
+    Parameters
+    ----------
+    schedule
+        The perturbation; its times run from its first to its last acceleration
+        (A0 to Df for the paper's two pulses) in ``time_steps`` equal steps.
+    time_steps
+        Number of steps (the paper: tenths, 10).
+    com_norms
+        Normalized CoM positions (the paper: 0, 0.25, ..., 1.5).
 
-    Returns:
+    Returns
+    -------
+    tuple[np.ndarray, np.ndarray]
         ``(times, com_norms)``: 1-D arrays, s and dimensionless. A schedule that does not move
         gives the single time 0.
 
-    Example:
-        >>> from mos_monitor.model import pulses_from_pairs
-        >>> times, norms = paper_grid(schedule=pulses_from_pairs([(0, .2, -1), (.2, .4, 1)]))
-        >>> times.round(2).tolist()
-        [0.0, 0.04, 0.08, 0.12, 0.16, 0.2, 0.24, 0.28, 0.32, 0.36, 0.4]
-        >>> norms.tolist()
-        [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5]
+    Examples
+    --------
+    >>> from mos_monitor.model import pulses_from_pairs
+    >>> times, norms = paper_grid(schedule=pulses_from_pairs([(0, .2, -1), (.2, .4, 1)]))
+    >>> times.round(2).tolist()
+    [0.0, 0.04, 0.08, 0.12, 0.16, 0.2, 0.24, 0.28, 0.32, 0.36, 0.4]
+    >>> norms.tolist()
+    [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5]
+
     """
     if time_steps < 1:
         raise ValueError(f"time_steps must be at least 1, got {time_steps}")
@@ -182,14 +221,16 @@ def nsh_minus_sh(
     Both upper edges are divided by the same ω = √(g/ℓ) (:func:`velocity_scale`), as in the
     paper's normalized FSR; > 0 means NSh (no foot-ground shear) overestimates the upper edge.
 
-    Example:
-        No perturbation, CoM halfway along a 26 cm foot: the paper's "approx. 4 mm".
+    Examples
+    --------
+    No perturbation, CoM halfway along a 26 cm foot: the paper's "approx. 4 mm".
 
-        >>> s = Subject.from_measurements(1.75, 70.0)
-        >>> d = nsh_minus_sh(subject=s, bounds=Bounds(0.20, -0.06), schedule=AxisSchedule(),
-        ...                  t=0.0, x=0.07)
-        >>> round(float(d) * 1000, 1)
-        3.7
+    >>> s = Subject.from_measurements(1.75, 70.0)
+    >>> d = nsh_minus_sh(subject=s, bounds=Bounds(0.20, -0.06), schedule=AxisSchedule(),
+    ...                  t=0.0, x=0.07)
+    >>> round(float(d) * 1000, 1)
+    3.7
+
     """
     kw = {"subject": subject, "bounds": bounds, "schedule": schedule, "t": t, "x": x}
     omega = velocity_scale(subject=subject)
@@ -209,28 +250,38 @@ def step_threshold(
     smallest perturbation of this shape after which an ankle strategy alone cannot bring the
     CoM to rest and a step is needed (the margin ξmin at the onset turns negative).
 
-    Args:
-        subject: the person.
-        bounds: static BoS bounds on this axis, m.
-        schedule: the perturbation at scale 1.
-        model: ``"hof"``, ``"nsh"`` or ``"sh"`` (Hof's static BoS never needs a step: ``inf``).
-        x: CoM position relative to the platform, m.
-        t: trial time of the state, s (default: ``schedule.start``, or 0 if it does not move).
+    Parameters
+    ----------
+    subject
+        The person.
+    bounds
+        Static BoS bounds on this axis, m.
+    schedule
+        The perturbation at scale 1.
+    model
+        ``"hof"``, ``"nsh"`` or ``"sh"`` (Hof's static BoS never needs a step: ``inf``).
+    x
+        CoM position relative to the platform, m.
+    t
+        Trial time of the state, s (default: ``schedule.start``, or 0 if it does not move).
 
-    Returns:
-        :class:`StepThreshold`.
+    Returns
+    -------
+    StepThreshold
 
-    Example:
-        Standing 6 cm in front of the ankle, the paper's large backward translation can
-        still be absorbed by an optimal ankle strategy; 1.17 times it cannot:
+    Examples
+    --------
+    Standing 6 cm in front of the ankle, the paper's large backward translation can
+    still be absorbed by an optimal ankle strategy; 1.17 times it cannot:
 
-        >>> from mos_monitor.model import pulses_from_pairs
-        >>> s = Subject.from_measurements(1.75, 70.0)
-        >>> large_backward = pulses_from_pairs([(2.0, 2.3, -3.0), (2.3, 2.6, 3.0)])
-        >>> th = step_threshold(subject=s, bounds=Bounds(0.20, -0.06), schedule=large_backward,
-        ...                     model="nsh", x=0.06)
-        >>> round(th.scale, 3), th.side, th.t
-        (1.169, 'forward', 2.0)
+    >>> from mos_monitor.model import pulses_from_pairs
+    >>> s = Subject.from_measurements(1.75, 70.0)
+    >>> large_backward = pulses_from_pairs([(2.0, 2.3, -3.0), (2.3, 2.6, 3.0)])
+    >>> th = step_threshold(subject=s, bounds=Bounds(0.20, -0.06), schedule=large_backward,
+    ...                     model="nsh", x=0.06)
+    >>> round(th.scale, 3), th.side, th.t
+    (1.169, 'forward', 2.0)
+
     """
     if t is None:
         t = schedule.start if schedule.start is not None else 0.0

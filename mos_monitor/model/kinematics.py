@@ -95,8 +95,11 @@ def onset_crossing_time(profile: PerturbationProfile, threshold: float,
     >>> round(onset_crossing_time(p, 0.02), 6)
     2.006667
 
-    Raises:
-        ConfigurationError: the profile never moves that fast.
+    Raises
+    ------
+    ConfigurationError
+        The profile never moves that fast.
+
     """
     if profile.start is None:
         raise ConfigurationError("profile", f"{profile.name!r} has no platform motion to detect")

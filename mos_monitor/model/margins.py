@@ -76,10 +76,15 @@ class AxisMarginArrays(NamedTuple):
 def xcom(position: np.ndarray | float, velocity: np.ndarray | float, omega: float) -> np.ndarray:
     """Extrapolated CoM γ = x + v/Ω (Eq. 12), m.
 
-    Args:
-        position: CoM position relative to the platform, m.
-        velocity: CoM velocity relative to the platform, m/s.
-        omega: Ω of the model, 1/s.
+    Parameters
+    ----------
+    position
+        CoM position relative to the platform, m.
+    velocity
+        CoM velocity relative to the platform, m/s.
+    omega
+        Ω of the model, 1/s.
+
     """
     return np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) / omega
 
@@ -94,13 +99,21 @@ def axis_margins(
 ) -> AxisMarginArrays:
     """ξ+, ξ− and the pieces they are made of, for arrays of samples on one axis.
 
-    Args:
-        t: trial time of each sample, s (time zero = trigger).
-        position: CoM position relative to the platform, m.
-        velocity: CoM velocity relative to the platform, m/s.
-        bounds: static BoS bounds μmax/μmin, m.
-        schedule: planned platform acceleration on this axis.
-        constants: Ω and K of the model.
+    Parameters
+    ----------
+    t
+        Trial time of each sample, s (time zero = trigger).
+    position
+        CoM position relative to the platform, m.
+    velocity
+        CoM velocity relative to the platform, m/s.
+    bounds
+        Static BoS bounds μmax/μmin, m.
+    schedule
+        Planned platform acceleration on this axis.
+    constants
+        Ω and K of the model.
+
     """
     gamma = xcom(position, velocity, constants.omega)
     delta = schedule.compile(constants.omega, constants.gain).delta(t)
@@ -145,13 +158,19 @@ class MarginEvaluator:
     Build one per (subject, bounds, profile); :meth:`with_profile` makes the one for the next
     trial. Both the live node and the replay call :meth:`evaluate` for every CoM sample.
 
-    Args:
-        subject: the person.
-        bounds: static bounds per enabled axis, e.g. ``{"sagittal": Bounds(0.2, -0.06)}``; the
-            order of ``axes`` (below) is the order of the results.
-        profile: the armed perturbation (default: nothing moves).
-        axes: enabled axes in output order; default: the keys of ``bounds`` in :data:`AXES`
-            order.
+    Parameters
+    ----------
+    subject
+        The person.
+    bounds
+        Static bounds per enabled axis, e.g. ``{"sagittal": Bounds(0.2, -0.06)}``; the
+        order of ``axes`` (below) is the order of the results.
+    profile
+        The armed perturbation (default: nothing moves).
+    axes
+        Enabled axes in output order; default: the keys of ``bounds`` in :data:`AXES`
+        order.
+
     """
 
     def __init__(
@@ -205,11 +224,16 @@ class MarginEvaluator:
     ) -> tuple[ModelMargins, ...]:
         """Margins of every model in :data:`MODELS` order for one sample.
 
-        Args:
-            t_trial: time since the trial start, s; ``None`` when no trial is running (then
-                Δ = 0 and the BoS is static for every model).
-            positions: CoM position relative to the platform on each enabled axis, m.
-            velocities: CoM velocity relative to the platform on each enabled axis, m/s.
+        Parameters
+        ----------
+        t_trial
+            Time since the trial start, s; ``None`` when no trial is running (then
+            Δ = 0 and the BoS is static for every model).
+        positions
+            CoM position relative to the platform on each enabled axis, m.
+        velocities
+            CoM velocity relative to the platform on each enabled axis, m/s.
+
         """
         if len(positions) != len(self.axes) or len(velocities) != len(self.axes):
             raise ValueError(

@@ -166,10 +166,15 @@ class AxisSchedule:
     def delta(self, t: np.ndarray | float, omega: float, gain: float) -> np.ndarray:
         """Δ(t), m, at trial times ``t`` (s), vectorized.
 
-        Args:
-            t: trial times, s (any shape).
-            omega: Ω of the model, 1/s.
-            gain: K of the model (0 for Hof gives Δ ≡ 0).
+        Parameters
+        ----------
+        t
+            Trial times, s (any shape).
+        omega
+            Ω of the model, 1/s.
+        gain
+            K of the model (0 for Hof gives Δ ≡ 0).
+
         """
         return self.compile(omega, gain).delta(t)
 

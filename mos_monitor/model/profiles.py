@@ -97,9 +97,12 @@ def parse_profiles(data: Any) -> dict[str, PerturbationProfile]:
 def load_profiles(path: str | Path) -> dict[str, PerturbationProfile]:
     """Read and validate a profiles file.
 
-    Raises:
-        ConfigurationError: the file is missing, not YAML, or a field is invalid; the field
-            name starts with the file name.
+    Raises
+    ------
+    ConfigurationError
+        The file is missing, not YAML, or a field is invalid; the field
+        name starts with the file name.
+
     """
     path = Path(path)
     try:

@@ -61,13 +61,21 @@ class Subject:
     Build it with :meth:`from_measurements`, which fills the values not measured from Winter's
     tables. All lengths in m, masses in kg.
 
-    Attributes:
-        height: body height, m.
-        total_mass: total body mass including the feet (what a scale reads), kg.
-        leg_length: floor to greater trochanter, m.
-        ell: pendulum length ℓ, m.
-        ankle_height: h, m.
-        feet_mass: m_f, combined mass of both feet, kg.
+    Attributes
+    ----------
+    height
+        Body height, m.
+    total_mass
+        Total body mass including the feet (what a scale reads), kg.
+    leg_length
+        Floor to greater trochanter, m.
+    ell
+        Pendulum length ℓ, m.
+    ankle_height
+        h, m.
+    feet_mass
+        m_f, combined mass of both feet, kg.
+
     """
 
     height: float
@@ -96,18 +104,29 @@ class Subject:
     ) -> "Subject":
         """Build a subject from what the lab measured.
 
-        Args:
-            height: body height, m (> 0).
-            mass: total body mass including the feet, kg (> 0).
-            leg_length: floor to greater trochanter, m; default 0.530 × height (Winter).
-            pendulum_length: ℓ, m; default 1.24 × leg length (Hof et al. 2005).
-            ankle_height: h, m; default 0.039 × height (Winter).
-            feet_mass: m_f, both feet, kg; default 2 × 0.0145 × mass (Winter).
-            prefix: name used for the fields in error messages.
+        Parameters
+        ----------
+        height
+            Body height, m (> 0).
+        mass
+            Total body mass including the feet, kg (> 0).
+        leg_length
+            Floor to greater trochanter, m; default 0.530 × height (Winter).
+        pendulum_length
+            ℓ, m; default 1.24 × leg length (Hof et al. 2005).
+        ankle_height
+            h, m; default 0.039 × height (Winter).
+        feet_mass
+            m_f, both feet, kg; default 2 × 0.0145 × mass (Winter).
+        prefix
+            Name used for the fields in error messages.
 
-        Raises:
-            ConfigurationError: a value is non-finite, non-positive (h and m_f may be 0), or the
-                feet weigh as much as the whole body.
+        Raises
+        ------
+        ConfigurationError
+            A value is non-finite, non-positive (h and m_f may be 0), or the
+            feet weigh as much as the whole body.
+
         """
         height = require_positive(f"{prefix}.height", height)
         mass = require_positive(f"{prefix}.mass", mass)
@@ -136,10 +155,15 @@ class Subject:
 class PendulumConstants:
     """Constants of one model's linear inverted pendulum, ẍc = Ω²(xc − μ) − K·ẍb.
 
-    Attributes:
-        model: ``"hof"``, ``"nsh"`` or ``"sh"``.
-        omega: Ω, the eigenfrequency that divides the velocity in γ, 1/s (ω or ω1).
-        gain: K, the factor on the platform acceleration (0 for Hof, 1 for NSh, c2² for Sh).
+    Attributes
+    ----------
+    model
+        ``"hof"``, ``"nsh"`` or ``"sh"``.
+    omega
+        Ω, the eigenfrequency that divides the velocity in γ, 1/s (ω or ω1).
+    gain
+        K, the factor on the platform acceleration (0 for Hof, 1 for NSh, c2² for Sh).
+
     """
 
     model: str

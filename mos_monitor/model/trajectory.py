@@ -35,13 +35,23 @@ def com_trajectory(
 ) -> tuple[np.ndarray, np.ndarray]:
     """CoM position (m) and velocity (m/s) relative to the platform at times ``t >= t0``.
 
-    Args:
-        t: trial times, s (each >= t0).
-        x0, v0: CoM position (m) and velocity (m/s) at ``t0`` relative to the platform.
-        t0: the initial time, s.
-        mu: the fixed CoP position, m.
-        schedule: the platform acceleration; pulses only (a waveform raises ``ValueError``).
-        omega: Ω, 1/s.  gain: K.
+    Parameters
+    ----------
+    t
+        Trial times, s (each >= t0).
+    x0, v0
+        CoM position (m) and velocity (m/s) at ``t0`` relative to the platform.
+    t0
+        The initial time, s.
+    mu
+        The fixed CoP position, m.
+    schedule
+        The platform acceleration; pulses only (a waveform raises ``ValueError``).
+    omega
+        Ω, 1/s.
+    gain
+        K.
+
     """
     if schedule.waveform is not None:
         raise ValueError("com_trajectory has a closed form for pulses only")

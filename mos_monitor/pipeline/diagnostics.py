@@ -84,13 +84,20 @@ class DiagnosticsReporter:
                primary: Optional[str] = None) -> list[StatusRecord]:
         """The statuses for the period that just ended.
 
-        Args:
-            monitor: the monitor to report on.
-            elapsed_s: length of the period, s (wall time: rates are per wall-clock second).
-            step_predicted: the primary model's flag as last published, None if nothing yet.
-            now_ns: current time on the stamps' clock, for the trial phase (optional).
-            primary: the primary model now (it can change at run time); default: the one
-                configured at start-up.
+        Parameters
+        ----------
+        monitor
+            The monitor to report on.
+        elapsed_s
+            Length of the period, s (wall time: rates are per wall-clock second).
+        step_predicted
+            The primary model's flag as last published, None if nothing yet.
+        now_ns
+            Current time on the stamps' clock, for the trial phase (optional).
+        primary
+            The primary model now (it can change at run time); default: the one
+            configured at start-up.
+
         """
         if self._monitor_id != id(monitor):
             self._monitor_id = id(monitor)

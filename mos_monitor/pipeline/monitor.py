@@ -56,10 +56,14 @@ class Monitor:
     platform state. Stamps are checked against the receive clock
     (:class:`~mos_monitor.pipeline.stamps.StampGuard`).
 
-    Args:
-        settings: validated configuration (:func:`~mos_monitor.pipeline.settings.build_settings`).
-        emit: called with every computed :class:`MonitorSample`, in CoM stamp order, from
-            within whichever input call completed it.
+    Parameters
+    ----------
+    settings
+        Validated configuration (:func:`~mos_monitor.pipeline.settings.build_settings`).
+    emit
+        Called with every computed :class:`MonitorSample`, in CoM stamp order, from
+        within whichever input call completed it.
+
     """
 
     def __init__(self, settings: MonitorSettings,
@@ -124,9 +128,12 @@ class Monitor:
     def arm(self, name: str) -> None:
         """Arm profile ``name`` ('' for none) for the next trial.
 
-        Raises:
-            ConfigurationError: unknown name (field ``profile``), or a profile that never
-                reaches the onset threshold when onset comes from the platform.
+        Raises
+        ------
+        ConfigurationError
+            Unknown name (field ``profile``), or a profile that never
+            reaches the onset threshold when onset comes from the platform.
+
         """
         if not name:
             self._armed = None

@@ -178,11 +178,16 @@ def output_messages(settings: MonitorSettings, layout: Layout,
                     topic: Callable[[str], str] = _same) -> list[OutMsg]:
     """The node's publications for one sample, in publishing order (README, "The live node").
 
-    Args:
-        settings: which axes and models, and the static bounds of a disabled axis.
-        layout: the vector the values come from (its primary model fills ``~/``).
-        topic: resolves a name as the node writes it (``~/margin/min``) to the topic; by
-            default the names stay as written (the node's publishers resolve them).
+    Parameters
+    ----------
+    settings
+        Which axes and models, and the static bounds of a disabled axis.
+    layout
+        The vector the values come from (its primary model fills ``~/``).
+    topic
+        Resolves a name as the node writes it (``~/margin/min``) to the topic; by
+        default the names stay as written (the node's publishers resolve them).
+
     """
     axes = layout.axes
     out: list[OutMsg] = []

@@ -23,12 +23,16 @@ MISSING, STALE = "platform_missing", "platform_stale"
 class PlatformTrack:
     """Platform samples (lab frame) in increasing stamp order, and the state between them.
 
-    Args:
-        timeout_ns: a CoM stamp further than this from the nearest platform sample gets no
-            state (:data:`STALE`); across a gap longer than twice this the platform is not
-            interpolated but extrapolated from the nearer side.
-        capacity: samples kept (the oldest go first). It must cover the CoM samples that may
-            still be waiting: at 1 kHz, 4096 samples are 4 s.
+    Parameters
+    ----------
+    timeout_ns
+        A CoM stamp further than this from the nearest platform sample gets no
+        state (:data:`STALE`); across a gap longer than twice this the platform is not
+        interpolated but extrapolated from the nearer side.
+    capacity
+        Samples kept (the oldest go first). It must cover the CoM samples that may
+        still be waiting: at 1 kHz, 4096 samples are 4 s.
+
     """
 
     __slots__ = ("timeout_ns", "capacity", "stamps", "positions", "velocities")
@@ -71,7 +75,9 @@ class PlatformTrack:
     def state_at(self, stamp_ns: int) -> tuple[Optional[Vector3], Optional[Vector3], str, str]:
         """Platform (position m, velocity m/s) at ``stamp_ns``.
 
-        Returns:
+        Returns
+        -------
+        tuple[Optional[Vector3], Optional[Vector3], str, str]
             ``(position, velocity, how, detail)``: ``how`` is :data:`EXACT` (a sample with that
             stamp), :data:`INTERPOLATED` (linearly, between the samples just before and just
             after), :data:`EXTRAPOLATED` (with the velocity of the nearest sample: no sample
@@ -79,6 +85,7 @@ class PlatformTrack:
             velocity are None and ``how`` is :data:`MISSING` (no sample at all) or
             :data:`STALE` (the nearest sample is further than the timeout), with ``detail``
             saying how far.
+
         """
         stamps = self.stamps
         if not stamps:

@@ -177,8 +177,11 @@ def default_values() -> dict[str, ParamValue]:
 def check_value(name: str, value: Any) -> ParamValue:
     """Validate one parameter value against its :class:`ParamSpec`, returning it coerced.
 
-    Raises:
-        ConfigurationError: unknown parameter, wrong type, out of range or not a choice.
+    Raises
+    ------
+    ConfigurationError
+        Unknown parameter, wrong type, out of range or not a choice.
+
     """
     spec = SPECS.get(name)
     if spec is None:
@@ -237,15 +240,25 @@ def package_config_dir() -> Path:
 class MonitorSettings:
     """Validated configuration of one monitor (live node or replay).
 
-    Attributes:
-        values: every parameter value, by name.
-        subject: the person.
-        axes: enabled axes in output order (``sagittal`` before ``frontal``).
-        bounds: static bounds per enabled axis, m.
-        lab_axes: for each axis of :data:`AXES`, (lab index 0/1/2, sign ±1).
-        profiles: every profile of the profiles file.
-        profile: the armed profile, or None.
-        primary: index of the primary model in :data:`MODELS`.
+    Attributes
+    ----------
+    values
+        Every parameter value, by name.
+    subject
+        The person.
+    axes
+        Enabled axes in output order (``sagittal`` before ``frontal``).
+    bounds
+        Static bounds per enabled axis, m.
+    lab_axes
+        For each axis of :data:`AXES`, (lab index 0/1/2, sign ±1).
+    profiles
+        Every profile of the profiles file.
+    profile
+        The armed profile, or None.
+    primary
+        Index of the primary model in :data:`MODELS`.
+
     """
 
     values: Mapping[str, ParamValue]
@@ -297,12 +310,18 @@ def build_settings(
 ) -> MonitorSettings:
     """Validate a full configuration: defaults, updated with ``overrides``.
 
-    Args:
-        overrides: parameter values by name (``use_sim_time`` is ignored here).
-        profiles: the perturbation profiles, if already loaded; else ``profiles_file`` is read.
+    Parameters
+    ----------
+    overrides
+        Parameter values by name (``use_sim_time`` is ignored here).
+    profiles
+        The perturbation profiles, if already loaded; else ``profiles_file`` is read.
 
-    Raises:
-        ConfigurationError: naming the parameter (or profiles-file field) that is wrong.
+    Raises
+    ------
+    ConfigurationError
+        Naming the parameter (or profiles-file field) that is wrong.
+
     """
     values = default_values()
     for name, value in (overrides or {}).items():

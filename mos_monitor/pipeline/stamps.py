@@ -47,9 +47,13 @@ class Verdict(Enum):
 class StampGuard:
     """The time line of one stream (CoM or platform).
 
-    Args:
-        tolerance_ns: how much further than the receive clock a stamp may advance, ns.
-        confirm_samples, confirm_ns: evidence needed for a new time line.
+    Parameters
+    ----------
+    tolerance_ns
+        How much further than the receive clock a stamp may advance, ns.
+    confirm_samples, confirm_ns
+        Evidence needed for a new time line.
+
     """
 
     __slots__ = ("tolerance_ns", "confirm_samples", "confirm_ns", "stamp_ns", "recv_ns",

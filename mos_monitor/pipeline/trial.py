@@ -56,15 +56,25 @@ class TrialState:
 class MonitorSample:
     """What one CoM sample gives.
 
-    Attributes:
-        stamp_ns: the CoM sample's stamp, ns.
-        t_trial: time since the trial start, s, or None before the first trigger (static BoS).
-        position: CoM position relative to the platform on each enabled axis, m.
-        velocity: CoM velocity relative to the platform on each enabled axis, m/s.
-        margins: one :class:`ModelMargins` per model, in :data:`MODELS` order.
-        step: the debounced step-predicted flag per model, in :data:`MODELS` order.
-        primary: index of the primary model.
-        trial: the trial the sample belongs to (the one in force when it arrived).
+    Attributes
+    ----------
+    stamp_ns
+        The CoM sample's stamp, ns.
+    t_trial
+        Time since the trial start, s, or None before the first trigger (static BoS).
+    position
+        CoM position relative to the platform on each enabled axis, m.
+    velocity
+        CoM velocity relative to the platform on each enabled axis, m/s.
+    margins
+        One :class:`ModelMargins` per model, in :data:`MODELS` order.
+    step
+        The debounced step-predicted flag per model, in :data:`MODELS` order.
+    primary
+        Index of the primary model.
+    trial
+        The trial the sample belongs to (the one in force when it arrived).
+
     """
 
     stamp_ns: int
@@ -90,12 +100,18 @@ class MonitorSample:
 class OnsetWatch:
     """Waiting for the platform to move (``onset.source: platform``).
 
-    Attributes:
-        profile: the profile whose first movement is awaited.
-        offset_s: trial time at which its planned speed reaches the threshold, s.
-        axes: (lab index, sign) of the axes the profile moves.
-        ready: the platform has been seen at rest since watching began (a platform still
-            moving at the end of the previous trial does not start the next one).
+    Attributes
+    ----------
+    profile
+        The profile whose first movement is awaited.
+    offset_s
+        Trial time at which its planned speed reaches the threshold, s.
+    axes
+        (lab index, sign) of the axes the profile moves.
+    ready
+        The platform has been seen at rest since watching began (a platform still
+        moving at the end of the previous trial does not start the next one).
+
     """
 
     profile: PerturbationProfile
@@ -109,9 +125,13 @@ class LostTriggerCheck:
 
     Reported once per movement: until the speed falls below half the threshold.
 
-    Args:
-        threshold: platform speed that counts as movement, m/s (``trigger.motion_check``).
-        axes: (lab index, sign) of the enabled axes.
+    Parameters
+    ----------
+    threshold
+        Platform speed that counts as movement, m/s (``trigger.motion_check``).
+    axes
+        (lab index, sign) of the enabled axes.
+
     """
 
     def __init__(self, threshold: float, axes: list) -> None:

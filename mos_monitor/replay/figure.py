@@ -141,12 +141,27 @@ def render(path: Path, *, title: str, profile: Optional[PerturbationProfile],
            window: tuple[float, float]) -> None:
     """Draw and save the PNG.
 
-    Args:
-        com: rows (t, margin of hof, nsh, sh on the selected side), m.
-        platform: rows (t, platform velocity along the selected axis), m/s.
-        predicted: first predicted-step trial time per model (None: none predicted).
-        observed_step: trial time of the observed step, or None.
-        window: trial-time limits of the plot.
+    Parameters
+    ----------
+    path
+        Where to write the PNG.
+    title
+        The figure's title (bag, trial and profile).
+    profile
+        The trial's perturbation profile, for its planned accelerations (None: no profile).
+    selection
+        The axis and side drawn (:func:`select_side`).
+    com
+        Rows (t, margin of hof, nsh, sh on the selected side), m.
+    platform
+        Rows (t, platform velocity along the selected axis), m/s.
+    predicted
+        First predicted-step trial time per model (None: none predicted).
+    observed_step
+        Trial time of the observed step, or None.
+    window
+        trial-time limits of the plot.
+
     """
     import matplotlib
     matplotlib.use("Agg", force=True)

@@ -115,15 +115,24 @@ class _Nearest:
 class TrialTracker:
     """Accumulates one trial's summary from its CoM samples, one cheap call per sample.
 
-    Args:
-        bag: bag name (for the table).
-        index: trial number within the bag, from 1.
-        start_ns: the trial's time zero, ns.
-        profile: the armed profile (None = static BoS).
-        primary: primary model name.
-        note: shown with the trial (e.g. why its margins were suppressed).
-        min_index, step_index: where each model's ξmin and step flag are in the per-sample
-            vector passed to :meth:`add` (default: ``vec = (min, step) * models``).
+    Parameters
+    ----------
+    bag
+        Bag name (for the table).
+    index
+        Trial number within the bag, from 1.
+    start_ns
+        The trial's time zero, ns.
+    profile
+        The armed profile (None = static BoS).
+    primary
+        Primary model name.
+    note
+        Shown with the trial (e.g. why its margins were suppressed).
+    min_index, step_index
+        Where each model's ξmin and step flag are in the per-sample
+        vector passed to :meth:`add` (default: ``vec = (min, step) * models``).
+
     """
 
     def __init__(self, bag: str, index: int, start_ns: int,

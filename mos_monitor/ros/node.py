@@ -169,17 +169,23 @@ class MonitorNode(Node):
     and take rcl's values: params files and ``-p`` of the context's arguments and of
     ``cli_args``, and ``parameter_overrides``.
 
-    Args:
-        params_files: the ``--params-file`` paths of the process's command line
-            (:func:`mos_monitor.ros.rosconfig.params_files`); each must have a section for this node.
-            Those of ``cli_args`` are checked too.
-        **kwargs: passed to :class:`rclpy.node.Node` (e.g. ``context``, or
-            ``parameter_overrides`` in tests).
+    Parameters
+    ----------
+    params_files
+        The ``--params-file`` paths of the process's command line
+        (:func:`mos_monitor.ros.rosconfig.params_files`); each must have a section for this node.
+        Those of ``cli_args`` are checked too.
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``context``, or
+        ``parameter_overrides`` in tests).
 
-    Raises:
-        ConfigurationError: an invalid parameter value or an unknown parameter name, naming it;
-            :class:`~mos_monitor.ros.rosconfig.CommandLineError`: a params file that has no section
-            for this node.
+    Raises
+    ------
+    ConfigurationError
+        An invalid parameter value or an unknown parameter name, naming it;
+        :class:`~mos_monitor.ros.rosconfig.CommandLineError`: a params file that has no section
+        for this node.
+
     """
 
     def __init__(self, *, params_files: Sequence[str] = (), **kwargs: Any) -> None:
@@ -479,8 +485,11 @@ def program_options(own: Sequence[str]) -> argparse.Namespace:
     """The node's own options, from the arguments that are not ROS arguments
     (:func:`mos_monitor.ros.rosconfig.program_args` without the program name): ``--executor``.
 
-    Raises:
-        CommandLineError: an unknown option or executor.
+    Raises
+    ------
+    CommandLineError
+        An unknown option or executor.
+
     """
     parser = _OptionParser(prog=NODE_NAME, description="The mos_monitor node. ROS arguments "
                            "(--ros-args --params-file F -r a:=b -p name:=value) are rcl's.")
@@ -493,9 +502,12 @@ def start(args: Sequence[str]) -> tuple[MonitorNode, argparse.Namespace]:
     """The node that the command line ``args`` (``args[0]`` the program) configures, in a new
     context initialised with them, and the node's own options.
 
-    Raises:
-        ConfigurationError: anything wrong with the command line, a params file or a parameter
-            (:func:`mos_monitor.ros.rosconfig.describe` words it); the context is then shut down.
+    Raises
+    ------
+    ConfigurationError
+        Anything wrong with the command line, a params file or a parameter
+        (:func:`mos_monitor.ros.rosconfig.describe` words it); the context is then shut down.
+
     """
     options = program_options(rosconfig.program_args(args)[1:])
     context = rosconfig.init_context(args)

@@ -96,9 +96,12 @@ def program_args(args: Sequence[str]) -> list[str]:
     """``args`` (``args[0]`` the program) without the ROS arguments, by rcl
     (:func:`rclpy.utilities.remove_ros_args`).
 
-    Raises:
-        CommandLineError: rcl cannot parse the ROS arguments (an unknown option, a malformed
-            rule, an unreadable or invalid params file).
+    Raises
+    ------
+    CommandLineError
+        Rcl cannot parse the ROS arguments (an unknown option, a malformed
+        rule, an unreadable or invalid params file).
+
     """
     try:
         return list(remove_ros_args(list(args)))
@@ -151,8 +154,11 @@ def init_context(args: Sequence[str]) -> Context:
     """A new rclpy context initialised with ``args`` (rcl reads the ROS arguments and the
     params files). No signal handlers are installed: the caller has its own.
 
-    Raises:
-        CommandLineError: a params file cannot be read, or rcl rejects the arguments.
+    Raises
+    ------
+    CommandLineError
+        A params file cannot be read, or rcl rejects the arguments.
+
     """
     for path in params_files(args):
         _check_readable(path)
@@ -325,21 +331,31 @@ def declare_parameters(node: Node, node_name: str = NODE_NAME,
     """Declare every parameter of the table on ``node``, with its descriptor; the values are
     rcl's overrides for the node, else the defaults.
 
-    Args:
-        node: a node just created (nothing declared but rclpy's own parameters).
-        node_name: the name ``node`` was created with (before remapping).
-        node_kwargs: the :class:`~rclpy.node.Node` arguments it was created with that decide
-            its overrides (``namespace``, ``cli_args``, ``use_global_arguments``,
-            ``parameter_overrides``).
-        params_files: the params files of the command line, each of which must configure the
-            node (:func:`check_params_file`).
+    Parameters
+    ----------
+    node
+        A node just created (nothing declared but rclpy's own parameters).
+    node_name
+        The name ``node`` was created with (before remapping).
+    node_kwargs
+        The :class:`~rclpy.node.Node` arguments it was created with that decide
+        its overrides (``namespace``, ``cli_args``, ``use_global_arguments``,
+        ``parameter_overrides``).
+    params_files
+        The params files of the command line, each of which must configure the
+        node (:func:`check_params_file`).
 
-    Returns:
+    Returns
+    -------
+    tuple[dict[str, ParamValue], dict]
         (every parameter value by name, the perturbation profiles of ``profiles_file``).
 
-    Raises:
-        ConfigurationError: a value of the wrong type, out of range or not a choice, naming
-            the parameter; CommandLineError: a params file with no section for the node.
+    Raises
+    ------
+    ConfigurationError
+        A value of the wrong type, out of range or not a choice, naming
+        the parameter; CommandLineError: a params file with no section for the node.
+
     """
     kwargs = dict(node_kwargs or {})
     fqn = node.get_fully_qualified_name()
@@ -376,10 +392,15 @@ def declare_parameters(node: Node, node_name: str = NODE_NAME,
 class Configuration:
     """What a command line configures, as plain data (picklable, no ROS object).
 
-    Attributes:
-        node: the node's fully qualified name after remapping, e.g. ``/mos_monitor``.
-        values: every parameter of the table, by name.
-        topics: each name asked for → the name rcl resolves it to.
+    Attributes
+    ----------
+    node
+        The node's fully qualified name after remapping, e.g. ``/mos_monitor``.
+    values
+        Every parameter of the table, by name.
+    topics
+        Each name asked for → the name rcl resolves it to.
+
     """
 
     node: str
@@ -397,9 +418,12 @@ def read(args: Sequence[str],
     ``args``). ``topic_names(settings)`` lists the names to resolve. The context is shut down
     before this returns.
 
-    Raises:
-        ConfigurationError: as :func:`declare_parameters`, and from
-            :func:`~mos_monitor.pipeline.settings.build_settings`.
+    Raises
+    ------
+    ConfigurationError
+        As :func:`declare_parameters`, and from
+        :func:`~mos_monitor.pipeline.settings.build_settings`.
+
     """
     node_kwargs = {"cli_args": list(node_args)} if node_args else {}
     for path in params_files(node_args):

@@ -70,8 +70,11 @@ def write_trial_bag(
     varying order (``arrival_jitter`` of :func:`simulate_trial`), the trigger and the step a
     little after their stamps (:data:`EVENT_LOG_DELAY_S`).
 
-    Raises:
-        mos_monitor.io.bagwrite.OutputExistsError: ``path`` exists and ``force`` is false.
+    Raises
+    ------
+    mos_monitor.io.bagwrite.OutputExistsError
+        ``path`` exists and ``force`` is false.
+
     """
     from ..io.bagwrite import BagWriter, header
 

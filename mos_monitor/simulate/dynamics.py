@@ -35,16 +35,26 @@ from ..model import AxisSchedule, Bounds, ConfigurationError, G, Subject
 class ControllerParams:
     """The balance controller of the simulated person.
 
-    Attributes:
-        delay: neural delay of the feedback, s.
-        kp: position gain, dimensionless: CoP shift per CoM shift (must exceed 1 for stability).
-        kd: velocity gain, s: CoP shift per CoM velocity.
-        activation: time constant of the CoP (muscle activation) lag, s.
-        reference: quiet-stance CoM position relative to the ankle per axis, m.
-        cop_noise: standard deviation of the coloured noise on the CoP command, m.
-        cop_noise_tau: correlation time of that noise, s.
-        cop_rate_limit: fastest CoP movement, m/s (the rate at which ankle torque can be
-            built up); it slows the response to a sudden perturbation but not quiet sway.
+    Attributes
+    ----------
+    delay
+        Neural delay of the feedback, s.
+    kp
+        Position gain, dimensionless: CoP shift per CoM shift (must exceed 1 for stability).
+    kd
+        Velocity gain, s: CoP shift per CoM velocity.
+    activation
+        Time constant of the CoP (muscle activation) lag, s.
+    reference
+        quiet-stance CoM position relative to the ankle per axis, m.
+    cop_noise
+        Standard deviation of the coloured noise on the CoP command, m.
+    cop_noise_tau
+        Correlation time of that noise, s.
+    cop_rate_limit
+        Fastest CoP movement, m/s (the rate at which ankle torque can be
+        built up); it slows the response to a sudden perturbation but not quiet sway.
+
     """
 
     delay: float = 0.15
@@ -63,15 +73,22 @@ class ControllerParams:
 class SteppingParams:
     """When and how the simulated person steps.
 
-    Attributes:
-        enabled: False keeps the feet in place whatever happens (the person may fall).
-        reaction: unrecoverable state → foot-off (step onset), s.
-        swing: foot-off → foot contact, s.
-        min_length, max_length: limits of the step length, m. Within them the stepping foot
-            is placed so that the extrapolated CoM (x + v/ω relative to the platform, at foot
-            contact) lies over the middle of the new foot (Hof 2008: foot placement follows the
-            XcoM); the swing adapts on line.
-        fall_angle: |θ| beyond which the person has fallen; the simulation freezes the body, rad.
+    Attributes
+    ----------
+    enabled
+        False keeps the feet in place whatever happens (the person may fall).
+    reaction
+        Unrecoverable state → foot-off (step onset), s.
+    swing
+        foot-off → foot contact, s.
+    min_length, max_length
+        Limits of the step length, m. Within them the stepping foot
+        is placed so that the extrapolated CoM (x + v/ω relative to the platform, at foot
+        contact) lies over the middle of the new foot (Hof 2008: foot placement follows the
+        XcoM); the swing adapts on line.
+    fall_angle
+        |θ| beyond which the person has fallen; the simulation freezes the body, rad.
+
     """
 
     enabled: bool = True

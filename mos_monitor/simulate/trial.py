@@ -37,36 +37,61 @@ class SimulatedTrial:
     Per-axis truth arrays have columns in :data:`~mos_monitor.model.AXES` order
     (sagittal, frontal), in the platform frame.
 
-    Attributes:
-        profile: the perturbation that was simulated (after any ``axis`` remapping).
-        profile_name: the name of the profile; the ``trial_start`` frame_id.
-        trigger_frame_id: what ``/trial_start`` carries as frame_id (the profile name, or ""
-            when the schedule was moved to another axis and no longer matches the named one).
-        seed, trial_index: where the randomness came from.
-        subject, bounds: the person and the static foot bounds used.
-        t: trial time of each sample, s (0 = trigger).
-        stamps_ns: epoch stamp of each sample, ns (int64).
-        trigger_ns: epoch stamp of the trigger, ns.
-        com_position, com_velocity: measured CoM in the lab frame (noisy / filtered), (n, 3).
-        platform_position, platform_velocity: measured platform origin, lab frame, (n, 3).
-        true_com_position, true_com_velocity: CoM relative to the platform origin, exact, (n, 2).
-        true_platform_position, true_platform_velocity: exact platform displacement from its
-            start and velocity, (n, 2).
-        platform_accel: the platform acceleration actually applied, (n, 2).
-        cop: true centre of pressure in the platform frame, (n, 2).
-        platform_stamps_ns: stamps of the ``/platform`` stream, ns (int64, m): the mocap's
-            ``stamps_ns`` unless the platform has its own rate or phase.
-        platform_stream_position, platform_stream_velocity: what ``/platform`` carries (lab
-            frame, noisy), (m, 3); equal to ``platform_position``/``platform_velocity`` when
-            the platform stream is on the mocap's ticks.
-        com_log_ns, platform_log_ns: when each message was logged (received), ns; after its
-            stamp by up to ``arrival_jitter``.
-        trigger_log_ns: when the trigger was logged, ns.
-        step_onset_s, step_onset_ns: foot-off of the step (trial time, epoch ns), or None.
-        step_axis, step_direction: the axis and sign (+1 forward/left) of the step, or None.
-        step_decision_s: when the state became unrecoverable, s, or None.
-        foot_contact_s: when the stepping foot landed, s, or None.
-        fell: the body passed ``fall_angle`` (should not happen with stepping enabled).
+    Attributes
+    ----------
+    profile
+        The perturbation that was simulated (after any ``axis`` remapping).
+    profile_name
+        The name of the profile; the ``trial_start`` frame_id.
+    trigger_frame_id
+        What ``/trial_start`` carries as frame_id (the profile name, or ""
+        when the schedule was moved to another axis and no longer matches the named one).
+    seed, trial_index
+        Where the randomness came from.
+    subject, bounds
+        The person and the static foot bounds used.
+    t
+        Trial time of each sample, s (0 = trigger).
+    stamps_ns
+        Epoch stamp of each sample, ns (int64).
+    trigger_ns
+        Epoch stamp of the trigger, ns.
+    com_position, com_velocity
+        Measured CoM in the lab frame (noisy / filtered), (n, 3).
+    platform_position, platform_velocity
+        Measured platform origin, lab frame, (n, 3).
+    true_com_position, true_com_velocity
+        CoM relative to the platform origin, exact, (n, 2).
+    true_platform_position, true_platform_velocity
+        Exact platform displacement from its
+        start and velocity, (n, 2).
+    platform_accel
+        The platform acceleration actually applied, (n, 2).
+    cop
+        True centre of pressure in the platform frame, (n, 2).
+    platform_stamps_ns
+        Stamps of the ``/platform`` stream, ns (int64, m): the mocap's
+        ``stamps_ns`` unless the platform has its own rate or phase.
+    platform_stream_position, platform_stream_velocity
+        What ``/platform`` carries (lab
+        frame, noisy), (m, 3); equal to ``platform_position``/``platform_velocity`` when
+        the platform stream is on the mocap's ticks.
+    com_log_ns, platform_log_ns
+        When each message was logged (received), ns; after its
+        stamp by up to ``arrival_jitter``.
+    trigger_log_ns
+        When the trigger was logged, ns.
+    step_onset_s, step_onset_ns
+        foot-off of the step (trial time, epoch ns), or None.
+    step_axis, step_direction
+        The axis and sign (+1 forward/left) of the step, or None.
+    step_decision_s
+        When the state became unrecoverable, s, or None.
+    foot_contact_s
+        When the stepping foot landed, s, or None.
+    fell
+        The body passed ``fall_angle`` (should not happen with stepping enabled).
+
     """
 
     profile: PerturbationProfile
@@ -216,36 +241,62 @@ def simulate_trial(
 ) -> SimulatedTrial:
     """Simulate one perturbation trial (pure function of its arguments).
 
-    Args:
-        profile: a profile name from ``profiles`` (default: config/perturbations.yaml) or a
-            :class:`PerturbationProfile`.
-        seed: seed of all randomness (process noise, measurement noise); >= 0.
-        trial_index: index within a session; mixed into the seed.
-        subject: the person (default 1.75 m, 70 kg, Winter's tables).
-        bounds: static foot bounds per axis (default toe 0.20, heel −0.06, edges ±0.15 m).
-        profiles: profiles file or mapping used to resolve a profile name.
-        axis: simulate the perturbation on this axis (default: the axes the profile moves).
-            A profile that moves only the other axis is moved over; then the trial_start
-            frame_id is "" because the named profile no longer describes the trial.
-        rate_hz: motion-capture rate (a whole number of 1 ms steps per sample).
-        lead: recording before the trigger, s.
-        tail: recording after the profile's last acceleration, s.
-        duration: recording after the trigger, s (overrides ``tail``).
-        controller, stepping: the person's balance behaviour (defaults: see the classes).
-        torque_model: ``"shear"`` (exact foot moment balance) or ``"no_shear"`` (Eq. 3).
-        velocity_filter: ``"causal"`` or ``"zero_phase"`` (see the module docstring).
-        com_noise: CoM position noise, m; platform_noise: (position m, velocity m/s).
-        trigger_ns: epoch stamp of the trigger, ns.
-        lab_origin: lab position of the platform origin at the start, m.
-        platform_rate_hz: rate of the ``/platform`` stream, Hz (default: the mocap's, on the
-            same ticks). Any rate: the platform kinematics are exact at any instant.
-        platform_phase: offset of the platform's ticks from the mocap's, s (e.g. 0.00037:
-            the two drivers' stamps never coincide).
-        arrival_jitter: each CoM and platform message is logged up to this long after its
-            stamp, s (0: every message at its stamp, platform before CoM).
+    Parameters
+    ----------
+    profile
+        A profile name from ``profiles`` (default: config/perturbations.yaml) or a
+        :class:`PerturbationProfile`.
+    seed
+        Seed of all randomness (process noise, measurement noise); >= 0.
+    trial_index
+        Index within a session; mixed into the seed.
+    subject
+        The person (default 1.75 m, 70 kg, Winter's tables).
+    bounds
+        Static foot bounds per axis (default toe 0.20, heel −0.06, edges ±0.15 m).
+    profiles
+        Profiles file or mapping used to resolve a profile name.
+    axis
+        Simulate the perturbation on this axis (default: the axes the profile moves).
+        A profile that moves only the other axis is moved over; then the trial_start
+        frame_id is "" because the named profile no longer describes the trial.
+    rate_hz
+        motion-capture rate (a whole number of 1 ms steps per sample).
+    lead
+        Recording before the trigger, s.
+    tail
+        Recording after the profile's last acceleration, s.
+    duration
+        Recording after the trigger, s (overrides ``tail``).
+    controller, stepping
+        The person's balance behaviour (defaults: see the classes).
+    torque_model
+        ``"shear"`` (exact foot moment balance) or ``"no_shear"`` (Eq. 3).
+    velocity_filter
+        ``"causal"`` or ``"zero_phase"`` (see the module docstring).
+    com_noise
+        CoM position noise, m.
+    platform_noise
+        Platform noise: (position m, velocity m/s).
+    trigger_ns
+        Epoch stamp of the trigger, ns.
+    lab_origin
+        Lab position of the platform origin at the start, m.
+    platform_rate_hz
+        Rate of the ``/platform`` stream, Hz (default: the mocap's, on the
+        same ticks). Any rate: the platform kinematics are exact at any instant.
+    platform_phase
+        Offset of the platform's ticks from the mocap's, s (e.g. 0.00037:
+        the two drivers' stamps never coincide).
+    arrival_jitter
+        Each CoM and platform message is logged up to this long after its
+        stamp, s (0: every message at its stamp, platform before CoM).
 
-    Raises:
-        ConfigurationError: an unknown profile, axis, model or filter, or a bad number.
+    Raises
+    ------
+    ConfigurationError
+        An unknown profile, axis, model or filter, or a bad number.
+
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigurationError("seed", f"must be a non-negative integer, got {seed!r}")
