@@ -73,7 +73,7 @@ class Configuration:
 
 def load_configuration(params_files: Sequence[str],
                        profiles_files: Sequence[str] = ()) -> Configuration:
-    """The subject, BoS bounds and profiles, read as the node reads them.
+    """Return the subject, BoS bounds and profiles, read as the node reads them.
 
     The one place this command reads configuration. Parameters files as for the node and
     ``replay`` (default: the package's ``config/mos_monitor.yaml``; later files win); profiles
@@ -105,13 +105,13 @@ def load_configuration(params_files: Sequence[str],
 
 
 def quiet_stance_com(axis: str) -> float:
-    """The default CoM position standing still: the simulated person's quiet stance, m."""
+    """Return the default CoM position standing still: the simulated person's quiet stance, m."""
     from ..simulate import ControllerParams
     return float(ControllerParams().reference.get(axis, 0.0))
 
 
 def profile_axis(profile: PerturbationProfile, requested: str) -> str:
-    """``requested``, or for ``auto`` the profile's only moving axis (else sagittal)."""
+    """Return ``requested``, or for ``auto`` the profile's only moving axis (else sagittal)."""
     if requested != "auto":
         return requested
     moving = [a for a in AXES if not profile.axis(a).is_empty]
@@ -403,7 +403,8 @@ def cmd_sensitivity(args, config: Configuration, outputs_for, stdout: TextIO) ->
     print("\n".join(lines), file=stdout)
     if not args.no_figure:
         from . import figures
-        figures.draw_sensitivity(outputs.open_file("fsr_sensitivity.png", binary=True).f, rows=rows,
+        figures.draw_sensitivity(outputs.open_file("fsr_sensitivity.png", binary=True).f,
+                                 rows=rows,
                                  caption="NSh − Sh, Table 3 sweeps; "
                                  + _subject_caption(config, "sagittal"))
     return EXIT_OK
@@ -462,7 +463,7 @@ COMMANDS = {"map": cmd_map, "verify": cmd_verify, "sensitivity": cmd_sensitivity
 
 def run(argv: Sequence[str], stdout: Optional[TextIO] = None,
         stderr: Optional[TextIO] = None) -> int:
-    """The whole command; returns the exit code."""
+    """Run the whole command; return the exit code."""
     stdout = stdout or sys.stdout
     stderr = stderr or sys.stderr
 

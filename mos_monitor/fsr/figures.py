@@ -106,7 +106,7 @@ def _boxes(ax, rows: Sequence[VerifyRow], scale: float) -> None:
 
 
 def _patch(face: str, label: str):
-    """A legend entry for a box of colour ``face``."""
+    """Return a legend entry for a box of colour ``face``."""
     from matplotlib.patches import Patch
     return Patch(facecolor=face, edgecolor="k", label=label)
 

@@ -62,7 +62,7 @@ class FsrMap:
     omega: float
 
     def rows(self) -> list[list[float]]:
-        """The CSV rows in :func:`map_columns` order: time-major, CoM position inner."""
+        """Return the CSV rows in :func:`map_columns` order: time-major, CoM position inner."""
         out = []
         for i, t in enumerate(self.times.tolist()):
             for j, (cn, x) in enumerate(zip(self.com_norms.tolist(), self.x.tolist())):
@@ -77,7 +77,7 @@ def fsr_map(*, subject: Subject, bounds: Bounds, schedule: AxisSchedule,
             times: Optional[Sequence[float]] = None,
             com_norms: Sequence[float] = analytic.PAPER_COM_NORMS,
             models: Sequence[str] = MODELS) -> FsrMap:
-    """The analytic map on ``times`` (default: the paper's tenths) × ``com_norms``."""
+    """Return the analytic map on ``times`` (default: the paper's tenths) × ``com_norms``."""
     if times is None:
         times_arr, _ = analytic.paper_grid(schedule=schedule)
     else:
@@ -110,7 +110,10 @@ class LpTask:
 
 
 def solve_task(task: LpTask) -> list[float]:
-    """The numerical FSR edge (m/s) at each x0 of ``task`` (a module-level function, for pools)."""
+    """Return the numerical FSR edge (m/s) at each x0 of ``task``.
+
+    A module-level function, for pools.
+    """
     solver = FsrSolver(subject=task.subject, bounds=task.bounds, schedule=task.schedule,
                        model=task.model, transcription=task.transcription)
     return [solver.boundary(x0=x0, t0=task.t0, side=task.side) for x0 in task.x0s]
@@ -133,7 +136,7 @@ def verify(*, subject: Subject, bounds: Bounds, schedules: Mapping[str, AxisSche
            com_norms: Sequence[float] = analytic.PAPER_COM_NORMS,
            time_steps: int = analytic.PAPER_TIME_STEPS, jobs: int = 1,
            progress: Optional[Progress] = None) -> list[VerifyRow]:
-    """The upper FSR edge, analytic against optimal control, on the paper's grid.
+    """Return the upper FSR edge, analytic against optimal control, on the paper's grid.
 
     Parameters
     ----------
@@ -183,7 +186,7 @@ def verify(*, subject: Subject, bounds: Bounds, schedules: Mapping[str, AxisSche
 
 
 def max_errors(rows: Sequence[VerifyRow]) -> dict[tuple[str, str], float]:
-    """max |error_mm| per (profile, model), in the rows' order."""
+    """Return max |error_mm| per (profile, model), in the rows' order."""
     out: dict[tuple[str, str], float] = {}
     for r in rows:
         key = (r.profile, r.model)

@@ -92,7 +92,7 @@ class Transcription:
             raise ValueError(f"final_time must be finite and > 0, got {self.final_time!r}")
 
     def end(self, t0: float, schedule: AxisSchedule) -> float:
-        """The end of the horizon for the initial time ``t0``, s."""
+        """Return the end of the horizon for the initial time ``t0``, s."""
         if self.final_time is not None:
             end = (schedule.start or 0.0) + self.final_time
             if end <= t0:
@@ -146,11 +146,14 @@ class AnklePendulum:
 
     @classmethod
     def of(cls, subject: Subject) -> "AnklePendulum":
-        """The pendulum of ``subject``."""
+        """Return the pendulum of ``subject``."""
         return cls(subject.body_mass, subject.feet_mass, subject.ell, subject.ankle_height)
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A, B) of ṡ = A·s + B·w, from Eq. 2 with the platform term: mℓẍ = mgx + τ − mℓẍb."""
+        """Return (A, B) of ṡ = A·s + B·w.
+
+        From Eq. 2 with the platform term: mℓẍ = mgx + τ − mℓẍb.
+        """
         m, ell, g = self.body_mass, self.ell, self.g
         # ẍ = (m·g·x + τ − m·ℓ·a) / (m·ℓ), with τ = m·g·u
         a_mat = np.array([[0.0, 1.0], [m * g / (m * ell), 0.0]])
@@ -275,11 +278,14 @@ class FsrSolver:
     # -- public -------------------------------------------------------------------------------
 
     def boundary(self, *, x0: float, t0: float, side: str = "upper") -> float:
-        """The FSR edge at (x0, t0): the largest (``upper``) or smallest (``lower``) v0, m/s."""
+        """Return the FSR edge at (x0, t0), m/s.
+
+        The largest (``upper``) or smallest (``lower``) v0.
+        """
         return self.solve(x0=x0, t0=t0, side=side).v0
 
     def solve(self, *, x0: float, t0: float, side: str = "upper") -> Solution:
-        """The optimal trajectory from x0 (m, platform frame) at trial time t0 (s).
+        """Return the optimal trajectory from x0 (m, platform frame) at trial time t0 (s).
 
         Raises
         ------

@@ -1,9 +1,9 @@
 """What ignoring the foot-ground shear changes: the NSh − Sh FSR difference of the paper's Fig. 3.
 
-The sweeps are the "Sh vs. NSh" rows of Table 3, with the corrections listed in docs/model.md: a backward
-translation, acceleration p1 = −a on [0, d), deceleration +a on [d + δ, 2d + δ) (pulse duration
-d, interpulse delay δ), the CoM at 0.5 of the foot except in its own sweep; the magnitude row
-prints p1 ∈ [−1, ..., 3], meant as [−1, ..., −3] with p2 = −p1. For each setting the upper FSR
+The sweeps are the "Sh vs. NSh" rows of Table 3, with the corrections listed in docs/model.md: a
+backward translation, acceleration p1 = −a on [0, d), deceleration +a on [d + δ, 2d + δ) (pulse
+duration d, interpulse delay δ), the CoM at 0.5 of the foot except in its own sweep; the magnitude
+row prints p1 ∈ [−1, ..., 3], meant as [−1, ..., −3] with p2 = −p1. For each setting the upper FSR
 edges of both models are evaluated at 100 times evenly spaced in [0, Df] (closed form,
 :mod:`mos_monitor.model.fsr`) and differenced as in the paper: (v+_NSh − v+_Sh)/ω, in mm.
 """
@@ -120,7 +120,7 @@ class Summary(NamedTuple):
 
     @property
     def spread(self) -> float:
-        """max − min, mm: how much the difference varies over the perturbation."""
+        """Return max − min, mm: how much the difference varies over the perturbation."""
         return self.maximum - self.minimum
 
 

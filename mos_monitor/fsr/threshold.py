@@ -50,7 +50,7 @@ class SolverThreshold(NamedTuple):
 def solver_threshold(*, subject: Subject, bounds: Bounds, schedule: AxisSchedule, model: str,
                      x: float, t: float, side: str, guess: float,
                      transcription: Transcription = ACCURATE) -> SolverThreshold:
-    """The scale s at which the optimal-control FSR edge at (x, v = 0, t) reaches zero.
+    """Return the scale s at which the optimal-control FSR edge at (x, v = 0, t) reaches zero.
 
     Parameters
     ----------
@@ -164,5 +164,5 @@ def _threshold(task: ThresholdTask) -> ThresholdRow:
 
 def thresholds(*, tasks: Sequence[ThresholdTask], jobs: int = 1,
                progress: Optional[Progress] = None) -> list[ThresholdRow]:
-    """The threshold table: one row per task, in order (``progress`` counts tasks)."""
+    """Return the threshold table: one row per task, in order (``progress`` counts tasks)."""
     return run_all(_threshold, tasks, jobs=jobs, progress=progress)

@@ -16,8 +16,10 @@ class OutputError(Exception):
 
 
 class AtomicFile:
-    """A file written under a temporary sibling name and renamed into place by
-    :meth:`commit`, so that a crash never leaves a half-written file under the real name."""
+    """A file written under a temporary sibling name and renamed into place by :meth:`commit`.
+
+    So a crash never leaves a half-written file under the real name.
+    """
 
     def __init__(self, path: Path, *, force: bool, binary: bool = False) -> None:
         self.path = path

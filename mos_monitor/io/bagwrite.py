@@ -71,7 +71,7 @@ class OutputExistsError(BagWriteError, FileExistsError):
 
 
 def typestore():
-    """The shared ROS 2 Jazzy typestore of rosbags (message classes in ``.types``)."""
+    """Return the shared ROS 2 Jazzy typestore of rosbags (message classes in ``.types``)."""
     global _TYPESTORE
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -93,7 +93,10 @@ def header(stamp_ns: int, frame_id: str = ""):
 
 
 def make_qos(*, reliable: bool = True, transient_local: bool = False, depth: int = 10) -> Qos:
-    """An offered QoS profile for the bag's metadata (what ``ros2 bag play`` publishes with)."""
+    """Return an offered QoS profile for the bag's metadata.
+
+    It is what ``ros2 bag play`` publishes with.
+    """
     return Qos(
         history=QosHistory.KEEP_LAST,
         depth=depth,
@@ -184,18 +187,24 @@ class BagWriter:
 
     @property
     def rosbags_writer(self) -> Optional[Writer]:
-        """The open rosbags ``Writer`` (None once closed), for writers that pack records
-        themselves (the replay's chunk packer); everything else should use :meth:`write`."""
+        """Return the open rosbags ``Writer`` (None once closed).
+
+        For writers that pack records themselves (the replay's chunk packer); everything else
+        should use :meth:`write`.
+        """
         return self._writer
 
     def connection_id(self, topic: str) -> int:
-        """The MCAP channel id of an added topic (KeyError if it was not added)."""
+        """Return the MCAP channel id of an added topic (KeyError if it was not added)."""
         return self._connections[topic].id
 
     # -- writing ------------------------------------------------------------------------------
 
     def set_custom_data(self, key: str, value: str) -> None:
-        """Record a string in the ``custom_data`` of ``metadata.yaml`` (e.g. the tool's options)."""
+        """Record a string in the ``custom_data`` of ``metadata.yaml``.
+
+        E.g. the tool's options.
+        """
         writer = self._require_open()
         if not isinstance(key, str) or not isinstance(value, str):
             raise BagWriteError("custom data keys and values must be strings")

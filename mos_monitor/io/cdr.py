@@ -82,7 +82,7 @@ def _typestore():
 
 
 def _generic(raw: bytes, msgtype: str):
-    """rosbags' full deserializer, for big-endian or otherwise unusual bytes."""
+    """Deserialize with rosbags' full deserializer, for big-endian or otherwise unusual bytes."""
     try:
         return _typestore().deserialize_cdr(raw, msgtype)
     except Exception as exc:  # rosbags raises assorted errors for garbage
@@ -94,7 +94,7 @@ def _stamp(header) -> tuple[int, str]:
 
 
 def split_stamp(stamp_ns: int) -> tuple[int, int]:
-    """ns since the epoch → (sec, nanosec) as builtin_interfaces/Time holds them."""
+    """Split ns since the epoch into (sec, nanosec) as builtin_interfaces/Time holds them."""
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     if not -(2**31) <= sec < 2**31:
         raise CdrError(f"stamp {stamp_ns} ns is outside the int32 seconds of a ROS Time")
@@ -188,8 +188,10 @@ def decode_point_stamped(raw: bytes) -> tuple[int, str, tuple]:
 
 
 def decode_polygon_stamped(raw: bytes) -> tuple[int, str, tuple]:
-    """geometry_msgs/msg/PolygonStamped → (stamp_ns, frame_id, ((x, y, z), ...)) (float32
-    values widened to float)."""
+    """Decode geometry_msgs/msg/PolygonStamped to (stamp_ns, frame_id, ((x, y, z), ...)).
+
+    The float32 values are widened to float.
+    """
     try:
         if _le(raw):
             sec, nanosec, n = _HEAD.unpack_from(raw, 4)
@@ -234,7 +236,7 @@ def header_size(frame_id: str) -> int:
 
 
 def _pad8(size: int) -> int:
-    """Padding after ``size`` bytes so that the next float64 is 8-aligned relative to 4."""
+    """Return the padding after ``size`` bytes that 8-aligns the next float64 relative to 4."""
     return (4 - size) & 7
 
 
@@ -243,13 +245,13 @@ def _pad4(size: int) -> int:
 
 
 def point_stamped_size(frame_id: str) -> int:
-    """Serialized size of a PointStamped with this frame_id."""
+    """Return the serialized size of a PointStamped with this frame_id."""
     size = header_size(frame_id)
     return size + _pad8(size) + 24
 
 
 def polygon_stamped_size(frame_id: str, points: int) -> int:
-    """Serialized size of a PolygonStamped with this frame_id and number of points."""
+    """Return the serialized size of a PolygonStamped with this frame_id and number of points."""
     size = header_size(frame_id)
     return size + _pad4(size) + 4 + 12 * points
 

@@ -21,9 +21,11 @@ STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def start_child(process) -> None:
-    """Start a forked child with SIGINT and SIGTERM blocked, so that neither reaches the child
-    before it has set its own handlers (:func:`child_signals`); the parent gets any that came
-    meanwhile as soon as the child has started."""
+    """Start a forked child with SIGINT and SIGTERM blocked.
+
+    So neither reaches the child before it has set its own handlers (:func:`child_signals`); the
+    parent gets any that came meanwhile as soon as the child has started.
+    """
     if not hasattr(signal, "pthread_sigmask"):
         process.start()
         return
@@ -35,8 +37,10 @@ def start_child(process) -> None:
 
 
 def child_signals() -> None:
-    """First thing in a forked child: ignore Ctrl-C, die quietly on SIGTERM (not the parent's
-    handler, which it inherited)."""
+    """Set a forked child's signals: ignore Ctrl-C, die quietly on SIGTERM.
+
+    The first thing in a forked child; not the parent's handler, which it inherited.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if hasattr(signal, "pthread_sigmask"):
@@ -44,7 +48,7 @@ def child_signals() -> None:
 
 
 def failure(exc: BaseException) -> tuple:
-    """A child's failure as plain data: a write error (disk full, permissions) or a bug."""
+    """Return a child's failure as plain data: a write error (disk full, permissions) or a bug."""
     if isinstance(exc, OSError):
         return ("oserror", exc.strerror or str(exc))
     return ("bug", "".join(traceback.format_exception(exc)))
@@ -56,9 +60,11 @@ class ChildError(RuntimeError):
 
 def child_outcome(status: Optional[tuple], exitcode: Optional[int], what: str,
                   path: Path) -> None:
-    """Raise for a child that did not end well: :class:`OutputError` for a write error or a
-    child killed, KeyboardInterrupt for one stopped by SIGINT/SIGTERM (the run is being
-    stopped), :class:`ChildError` for a bug."""
+    """Raise for a child that did not end well.
+
+    :class:`OutputError` for a write error or a child killed, KeyboardInterrupt for one stopped by
+    SIGINT/SIGTERM (the run is being stopped), :class:`ChildError` for a bug.
+    """
     if status is not None and status[0] == "ok":
         return
     if status is not None and status[0] == "oserror":
@@ -80,12 +86,14 @@ class Terminated(KeyboardInterrupt):
 
 
 class StopSignals:
-    """The handler of SIGINT and SIGTERM in the replay's main process (installed by
-    :func:`main`): the first one raises (KeyboardInterrupt, :class:`Terminated`), so that
-    unfinished outputs are discarded on the way out; the next one is ignored, so that this
-    cleanup (kill the children, remove the temporaries: bounded) is not cut short and leaves
-    nothing behind; a third ends the process at once (temporaries may then remain). Children
-    set their own handlers (:func:`child_signals`, :func:`_worker_init`)."""
+    """The handler of SIGINT and SIGTERM in the replay's main process (installed by :func:`main`).
+
+    The first one raises (KeyboardInterrupt, :class:`Terminated`), so that unfinished outputs are
+    discarded on the way out; the next one is ignored, so that this cleanup (kill the children,
+    remove the temporaries: bounded) is not cut short and leaves nothing behind; a third ends the
+    process at once (temporaries may then remain). Children set their own handlers
+    (:func:`child_signals`, :func:`_worker_init`).
+    """
 
     def __init__(self) -> None:
         self.signum: Optional[int] = None
@@ -103,13 +111,15 @@ class StopSignals:
             os._exit(self.exit_code)
 
     def stopping(self) -> None:
-        """The run is stopping (for whatever reason): ignore the signals still to come."""
+        """Ignore the signals still to come: the run is stopping, for whatever reason."""
         if self.signum is None:
             self.signum = 0
 
     def install(self, prog: str, exit_code: int) -> tuple:
-        """Install for program ``prog`` (a third signal ends it with ``exit_code``); returns
-        the previous handlers (for :meth:`restore`)."""
+        """Install for program ``prog``; return the previous handlers (for :meth:`restore`).
+
+        A third signal ends the program with ``exit_code``.
+        """
         self.prog, self.exit_code = prog, exit_code
         self.signum = None
         self.ignored = 0

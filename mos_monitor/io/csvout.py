@@ -14,8 +14,11 @@ from ..pipeline.outputs import Layout
 
 def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps: np.ndarray,
                     times: np.ndarray, trials: np.ndarray, values: np.ndarray) -> str:
-    """CSV lines of a batch of samples. ``times`` is NaN where no trial was running (the
-    ``t_trial_s`` field is then empty). Floats as ``%.17g`` (they read back bit-exact)."""
+    """Return the CSV lines of a batch of samples.
+
+    ``times`` is NaN where no trial was running (the ``t_trial_s`` field is then empty). Floats as
+    ``%.17g`` (they read back bit-exact).
+    """
     rows = values[:, columns].tolist()
     out = []
     append = out.append
@@ -29,7 +32,7 @@ def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps:
 
 def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial: str,
                columns: list[int]) -> None:
-    """The CSV formatter process: batches in, lines to ``path``; says 'ok' or the error."""
+    """Run the CSV formatter process: batches in, lines to ``path``; say 'ok' or the error."""
     child_signals()
     # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
     # sees end-of-file (and the child ends) if the parent dies without saying goodbye

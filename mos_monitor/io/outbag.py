@@ -17,8 +17,10 @@ from ..pipeline.outputs import bos_corners, BOS_FRAME, encode, OutMsg
 
 
 class _ChunkPacker:
-    """Builds MCAP chunks of fixed-size message records with numpy and hands them to the
-    rosbags MCAP storage writer that a BagWriter opened (its file, chunk list and counters).
+    """Builder of MCAP chunks of fixed-size message records, with numpy.
+
+    It hands them to the rosbags MCAP storage writer that a BagWriter opened (its file, chunk list
+    and counters).
 
     One sample = one record per output message, always the same bytes except the stamps and
     values, so a chunk of n samples is an (n × row) byte array: a template row broadcast,
@@ -101,7 +103,7 @@ class _ChunkPacker:
 
     @staticmethod
     def compatible(bag) -> bool:
-        """True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
+        """Return True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
         writer = getattr(bag, "rosbags_writer", None)
         storage = getattr(writer, "storage", None)
         chunk = getattr(storage, "chunk", None)
@@ -243,8 +245,10 @@ class _ZeroVec:
 
 
 class OutputBag:
-    """The replay's output bag: a :class:`~mos_monitor.io.bagwrite.BagWriter` plus the fast
-    chunk packer (or, if the packer cannot attach, one ``write_raw`` per message)."""
+    """The replay's output bag: a :class:`~mos_monitor.io.bagwrite.BagWriter` and a chunk packer.
+
+    The fast chunk packer, or, if the packer cannot attach, one ``write_raw`` per message.
+    """
 
     def __init__(self, path: Path, *, force: bool, messages: list[OutMsg],
                  copy_topics: dict[str, str], fast: bool = True) -> None:
@@ -270,7 +274,7 @@ class OutputBag:
         self.fast = self.packer is not None
 
     def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
-        """A batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
+        """Add a batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
         if self.packer is not None:
             self.packer.add_batch(stamps, values)
             return

@@ -71,7 +71,10 @@ class StepThreshold(NamedTuple):
 
 
 def com_position(*, com_norm: np.ndarray | float, bounds: Bounds) -> np.ndarray:
-    """CoM position x (m) from the paper's normalized position (μmax − x)/ℓ_BoS.
+    """Return the CoM position x (m) from the paper's normalized position (μmax − x)/ℓ_BoS.
+
+    Parameters ---------- com_norm Normalized CoM position; 0 at the anterior bound μmax, 1 at
+    μmin, > 1 behind. bounds Static BoS bounds, m.
 
     Parameters
     ----------
@@ -95,7 +98,7 @@ def com_position(*, com_norm: np.ndarray | float, bounds: Bounds) -> np.ndarray:
 
 
 def com_norm(*, x: np.ndarray | float, bounds: Bounds) -> np.ndarray:
-    """The paper's normalized CoM position (μmax − x)/ℓ_BoS of a position ``x`` (m).
+    """Return the paper's normalized CoM position (μmax − x)/ℓ_BoS of a position ``x`` (m).
 
     Examples
     --------
@@ -127,7 +130,7 @@ def boundaries(
     t: np.ndarray | float,
     x: np.ndarray | float,
 ) -> Boundaries:
-    """The FSR edges v±(t, x) = Ω·(μmax/min + Δ(t) − x) of one model, vectorized.
+    """Return the FSR edges v±(t, x) = Ω·(μmax/min + Δ(t) − x) of one model, vectorized.
 
     Parameters
     ----------
@@ -174,7 +177,7 @@ def paper_grid(
     *, schedule: AxisSchedule, time_steps: int = PAPER_TIME_STEPS,
     com_norms: tuple[float, ...] = PAPER_COM_NORMS,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The grid of the paper's FSR figures: initial times and normalized CoM positions.
+    """Return the grid of the paper's FSR figures: initial times and normalized CoM positions.
 
     Parameters
     ----------
@@ -216,7 +219,7 @@ def nsh_minus_sh(
     *, subject: Subject, bounds: Bounds, schedule: AxisSchedule,
     t: np.ndarray | float, x: np.ndarray | float,
 ) -> np.ndarray:
-    """The paper's "FSR error" of Fig. 3: (v+ of NSh − v+ of Sh)/ω, m.
+    """Return the paper's "FSR error" of Fig. 3: (v+ of NSh − v+ of Sh)/ω, m.
 
     Both upper edges are divided by the same ω = √(g/ℓ) (:func:`velocity_scale`), as in the
     paper's normalized FSR; > 0 means NSh (no foot-ground shear) overestimates the upper edge.
@@ -241,7 +244,7 @@ def step_threshold(
     *, subject: Subject, bounds: Bounds, schedule: AxisSchedule, model: str,
     x: float, t: Optional[float] = None,
 ) -> StepThreshold:
-    """The smallest scale of the schedule at which standing still at ``x`` leaves the FSR.
+    """Return the smallest scale of the schedule at which standing still at ``x`` leaves the FSR.
 
     Standing still (v = 0) at CoM position ``x`` at trial time ``t`` — by default the onset,
     the first planned acceleration, up to which a person can stand still — is inside the FSR

@@ -55,8 +55,11 @@ def planned_speed(profile: PerturbationProfile, t: np.ndarray | float) -> np.nda
 
 
 def _candidates(profile: PerturbationProfile, resolution: float) -> np.ndarray:
-    """Every pulse edge and waveform sample (where a piecewise-linear velocity has its
-    extremes), and a ``resolution`` grid from the first to the last planned acceleration."""
+    """Return every pulse edge and waveform sample, and a ``resolution`` grid.
+
+    The edges and samples are where a piecewise-linear velocity has its extremes; the grid runs
+    from the first to the last planned acceleration.
+    """
     parts = [np.arange(profile.start, profile.end + resolution, resolution)]
     for schedule in profile.axes.values():
         parts.append(np.asarray(schedule.breakpoints, dtype=float))
@@ -65,8 +68,9 @@ def _candidates(profile: PerturbationProfile, resolution: float) -> np.ndarray:
 
 def peak_planned_velocity(profile: Optional[PerturbationProfile], resolution: float = 1e-4
                           ) -> tuple[Optional[float], Optional[float]]:
-    """(trial time s, speed m/s) of the largest planned platform speed; (None, None) if
-    nothing moves. The earliest maximum wins.
+    """Return (trial time s, speed m/s) of the largest planned platform speed.
+
+    (None, None) if nothing moves. The earliest maximum wins.
 
     >>> from mos_monitor.model import Pulse
     >>> p = PerturbationProfile("p", {"sagittal": AxisSchedule((Pulse(2.0, 2.3, -1.0),

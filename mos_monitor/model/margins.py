@@ -69,7 +69,7 @@ class AxisMarginArrays(NamedTuple):
     # ξmin, beside plus and minus; public API, and an attribute does not shadow min()
     @property
     def min(self) -> np.ndarray:  # noqa: A003
-        """ξmin = min(ξ+, ξ−), m."""
+        """ξmin, the smaller of ξ+ and ξ−, m."""
         return np.minimum(self.plus, self.minus)
 
 
@@ -125,7 +125,7 @@ def axis_margins(
 def bos(
     t: np.ndarray | float, bounds: Bounds, schedule: AxisSchedule, constants: PendulumConstants
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The adjusted boundaries (μ'+, μ'−) at trial times ``t``, m."""
+    """Return the adjusted boundaries (μ'+, μ'−) at trial times ``t``, m."""
     delta = schedule.compile(constants.omega, constants.gain).delta(t)
     return bounds.upper + delta, bounds.lower + delta
 
@@ -209,11 +209,14 @@ class MarginEvaluator:
         self._plan = tuple(plan)
 
     def with_profile(self, profile: PerturbationProfile) -> "MarginEvaluator":
-        """The same subject and bounds, another perturbation."""
+        """Return the same subject and bounds with another perturbation."""
         return MarginEvaluator(self.subject, self.bounds, profile, self.axes)
 
     def with_bounds(self, bounds: Mapping[str, Bounds]) -> "MarginEvaluator":
-        """The same subject and perturbation, other static bounds (e.g. from foot markers)."""
+        """Return the same subject and perturbation with other static bounds.
+
+        E.g. bounds from foot markers.
+        """
         return MarginEvaluator(self.subject, bounds, self.profile, self.axes)
 
     def evaluate(

@@ -101,7 +101,7 @@ class AxisSchedule:
 
     @property
     def is_empty(self) -> bool:
-        """True when the platform does not move on this axis."""
+        """Return True when the platform does not move on this axis."""
         return not self.pulses and self.waveform is None
 
     @property
@@ -121,7 +121,7 @@ class AxisSchedule:
         return max(ends) if ends else None
 
     def shifted(self, offset: float) -> "AxisSchedule":
-        """The same schedule, ``offset`` seconds later."""
+        """Return the same schedule, ``offset`` seconds later."""
         pulses = tuple(Pulse(p.start + offset, p.end + offset, p.accel) for p in self.pulses)
         waveform = None
         if self.waveform is not None:
@@ -131,7 +131,10 @@ class AxisSchedule:
         return AxisSchedule(pulses, waveform)
 
     def scaled(self, factor: float) -> "AxisSchedule":
-        """The same schedule with every acceleration multiplied by ``factor`` (timing unchanged)."""
+        """Return the same schedule with every acceleration multiplied by ``factor``.
+
+        The timing is unchanged.
+        """
         pulses = tuple(Pulse(p.start, p.end, p.accel * factor) for p in self.pulses)
         waveform = None
         if self.waveform is not None:
@@ -152,7 +155,7 @@ class AxisSchedule:
         return tuple(sorted(times))
 
     def accel(self, t: np.ndarray | float) -> np.ndarray:
-        """The planned platform acceleration ẍb(t), m/s², at trial times ``t`` (s)."""
+        """Return the planned platform acceleration ẍb(t), m/s², at trial times ``t`` (s)."""
         t = np.asarray(t, dtype=float)
         out = np.zeros_like(t)
         for p in self.pulses:
@@ -193,7 +196,7 @@ class PerturbationProfile:
     description: str = ""
 
     def axis(self, name: str) -> AxisSchedule:
-        """The schedule of axis ``name`` (an empty one if the profile does not move it)."""
+        """Return the schedule of axis ``name`` (an empty one if the profile does not move it)."""
         if name not in AXES:
             raise ConfigurationError("axis", f"unknown axis {name!r}; expected one of {AXES}")
         return self.axes.get(name, AxisSchedule())

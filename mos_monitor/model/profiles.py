@@ -108,7 +108,8 @@ def load_profiles(path: str | Path) -> dict[str, PerturbationProfile]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigurationError(str(path), f"cannot read the profiles file: {exc.strerror}") from None
+        raise ConfigurationError(str(path),
+                                 f"cannot read the profiles file: {exc.strerror}") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -87,7 +87,7 @@ class Subject:
 
     @property
     def body_mass(self) -> float:
-        """m of the paper: body mass excluding the feet, kg."""
+        """Body mass excluding the feet, m of the paper, kg."""
         return self.total_mass - self.feet_mass
 
     @classmethod
@@ -172,7 +172,10 @@ class PendulumConstants:
 
     @classmethod
     def for_model(cls, model: str, subject: Subject) -> "PendulumConstants":
-        """The constants of ``model`` for ``subject`` (docs/model.md: the corrected Eq. 17)."""
+        """Return the constants of ``model`` for ``subject``.
+
+        See docs/model.md: the corrected Eq. 17.
+        """
         if model == "hof":
             return cls("hof", math.sqrt(G / subject.ell), 0.0)
         if model == "nsh":
@@ -187,5 +190,5 @@ class PendulumConstants:
 
 
 def all_constants(subject: Subject) -> dict[str, PendulumConstants]:
-    """The constants of every model in :data:`MODELS`, keyed by model name."""
+    """Return the constants of every model in :data:`MODELS`, keyed by model name."""
     return {name: PendulumConstants.for_model(name, subject) for name in MODELS}

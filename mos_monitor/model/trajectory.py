@@ -33,7 +33,12 @@ def com_trajectory(
     omega: float,
     gain: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """CoM position (m) and velocity (m/s) relative to the platform at times ``t >= t0``.
+    """Return the CoM position (m) and velocity (m/s) relative to the platform at ``t >= t0``.
+
+    Parameters ---------- t Trial times, s (each >= t0). x0, v0 CoM position (m) and velocity (m/s)
+    at ``t0`` relative to the platform. t0 The initial time, s. mu The fixed CoP position, m.
+    schedule The platform acceleration; pulses only (a waveform raises ``ValueError``). omega Ω,
+    1/s. gain K.
 
     Parameters
     ----------

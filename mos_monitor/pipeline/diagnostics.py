@@ -1,18 +1,19 @@
 """What the live node reports on /diagnostics, as plain records (no ROS import).
 
-:class:`DiagnosticsReporter` looks at a :class:`~mos_monitor.pipeline.monitor.Monitor` once per period
-and returns :class:`StatusRecord` items: (level, name, message, key/values). The node turns each
-into a ``diagnostic_msgs/DiagnosticStatus``; a test or another driver can read them as they are.
+:class:`DiagnosticsReporter` looks at a :class:`~mos_monitor.pipeline.monitor.Monitor` once per
+period and returns :class:`StatusRecord` items: (level, name, message, key/values). The node turns
+each into a ``diagnostic_msgs/DiagnosticStatus``; a test or another driver can read them as they
+are.
 
 Two statuses are reported:
 
 ``mos_monitor: inputs``
-    Input rates over the last period (CoM, platform), message counts, and every kind of bad
-    input seen so far (:data:`~mos_monitor.pipeline.monitor.FAULTS`): total count, count in the last
-    period, the human-readable text and the last detail. The message names the faults of the
-    last period. Level: ERROR when CoM samples arrived but none could be computed in the last
-    period (e.g. the platform stream is missing or stale); WARN when some input was rejected in
-    the last period, or no CoM sample arrived at all; OK otherwise.
+    Input rates over the last period (CoM, platform), message counts, and every kind of bad input
+    seen so far (:data:`~mos_monitor.pipeline.monitor.FAULTS`): total count, count in the last
+    period, the human-readable text and the last detail. The message names the faults of the last
+    period. Level: ERROR when CoM samples arrived but none could be computed in the last period
+    (e.g. the platform stream is missing or stale); WARN when some input was rejected in the last
+    period, or no CoM sample arrived at all; OK otherwise.
 
 ``mos_monitor: trial``
     Primary model, armed profile, trial profile and phase, trial start, the trial minimum
@@ -42,8 +43,11 @@ TRIAL = "mos_monitor: trial"
 
 @dataclass(frozen=True)
 class StatusRecord:
-    """One diagnostic status: ``level`` is :data:`OK`, :data:`WARN`, :data:`ERROR` or
-    :data:`STALE`; ``values`` are (key, value) string pairs in display order."""
+    """One diagnostic status.
+
+    ``level`` is :data:`OK`, :data:`WARN`, :data:`ERROR` or :data:`STALE`; ``values`` are (key,
+    value) string pairs in display order.
+    """
 
     level: int
     name: str
@@ -51,7 +55,7 @@ class StatusRecord:
     values: tuple[tuple[str, str], ...]
 
     def value(self, key: str) -> str:
-        """The value of ``key`` (KeyError if absent)."""
+        """Return the value of ``key`` (KeyError if absent)."""
         for k, v in self.values:
             if k == key:
                 return v
@@ -82,7 +86,7 @@ class DiagnosticsReporter:
                step_predicted: Optional[bool] = None,
                now_ns: Optional[int] = None,
                primary: Optional[str] = None) -> list[StatusRecord]:
-        """The statuses for the period that just ended.
+        """Return the statuses for the period that just ended.
 
         Parameters
         ----------

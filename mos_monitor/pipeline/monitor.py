@@ -27,7 +27,11 @@ MAX_WAITING = 1000
 
 
 def _finite(*vectors: Vector3) -> bool:
-    """True if every component is finite.
+    """Return True if every component is finite.
+
+    One ``isfinite`` of the sum: NaN and ±inf propagate through a sum, so the sum is finite exactly
+    when every term is — unless the terms are so large (> 1e307 m) that the sum overflows, and such
+    a sample is garbage anyway. This runs twice per CoM sample.
 
     One ``isfinite`` of the sum: NaN and ±inf propagate through a sum, so the sum is finite
     exactly when every term is — unless the terms are so large (> 1e307 m) that the sum
@@ -122,7 +126,7 @@ class Monitor:
 
     @property
     def armed_profile(self) -> Optional[PerturbationProfile]:
-        """The profile the next trigger (without a name) will use."""
+        """Return the profile the next trigger (without a name) will use."""
         return self._armed
 
     def arm(self, name: str) -> None:
@@ -196,9 +200,11 @@ class Monitor:
             self.on_fault(name, fault)
 
     def input_fault(self, name: str, detail: str = "", stamp_ns: int = 0) -> None:
-        """Count a fault the driver found before the Monitor saw a sample: a message that
-        cannot be decoded (``<role>_malformed``; counted as received too), a publisher of the
-        wrong type or QoS (``input_wrong_type``, ``input_qos_incompatible``)."""
+        """Count a fault the driver found before the Monitor saw a sample.
+
+        A message that cannot be decoded (``<role>_malformed``; counted as received too), a
+        publisher of the wrong type or QoS (``input_wrong_type``, ``input_qos_incompatible``).
+        """
         if name not in FAULTS:
             raise KeyError(f"unknown fault {name!r}")
         role = name[:-len("_malformed")] if name.endswith("_malformed") else None
@@ -208,7 +214,7 @@ class Monitor:
 
     def _implausible(self, name: str, stamp_ns: int, position: Vector3,
                      velocity: Optional[Vector3], max_velocity: float, parameter: str) -> bool:
-        """True (and a fault counted) if a value is beyond the limits.* parameters."""
+        """Return True (and count a fault) if a value is beyond the limits.* parameters."""
         limit = self._max_position
         if abs(position[0]) > limit or abs(position[1]) > limit or abs(position[2]) > limit:
             self._fault(name, stamp_ns, f"position {tuple(position)} m beyond "
@@ -222,9 +228,11 @@ class Monitor:
         return False
 
     def reset(self, reason: str, *, keep_platform: bool = False) -> None:
-        """Compute what is waiting, then forget filters, buffers and the trial (e.g. the clock
-        jumped back: a looped bag). ``keep_platform``: the platform stream is on the new time
-        line already; keep its samples."""
+        """Compute what is waiting, then forget filters, buffers and the trial.
+
+        E.g. the clock jumped back: a looped bag. ``keep_platform``: the platform stream is on the
+        new time line already; keep its samples.
+        """
         self.flush()
         if not keep_platform:
             self._track.clear()
@@ -241,8 +249,10 @@ class Monitor:
 
     def on_platform(self, stamp_ns: int, frame_id: str, position: Vector3, velocity: Vector3,
                     recv_ns: Optional[int] = None) -> bool:
-        """One platform sample (lab frame, m and m/s), received at ``recv_ns`` (default: its
-        stamp). Returns False if it was rejected."""
+        """Take one platform sample (lab frame, m and m/s), received at ``recv_ns``.
+
+        ``recv_ns`` defaults to its stamp. Returns False if it was rejected.
+        """
         self.received["platform"] += 1
         now = stamp_ns if recv_ns is None else recv_ns
         ok = self._take_platform(stamp_ns, frame_id, position, velocity, now)
@@ -267,8 +277,9 @@ class Monitor:
         verdict = guard.check(stamp_ns, now)
         if verdict is not Verdict.OK:
             if verdict is Verdict.AHEAD:
-                self._fault("platform_stamp_ahead", stamp_ns, f"{(stamp_ns - previous) * 1e-9:+.6f}"
-                            " s after the previous platform stamp")
+                self._fault("platform_stamp_ahead", stamp_ns,
+                            f"{(stamp_ns - previous) * 1e-9:+.6f} s after the previous platform"
+                            " stamp")
                 return False
             if verdict is Verdict.DUPLICATE or verdict is Verdict.BACKWARDS:
                 self._fault("platform_stamp_backwards", stamp_ns,
@@ -291,7 +302,10 @@ class Monitor:
 
     def on_trial_start(self, stamp_ns: int, profile_name: str = "",
                        recv_ns: Optional[int] = None) -> bool:
-        """The trigger: ``stamp_ns`` is time zero; a non-empty name arms that profile first.
+        """Take the trigger: ``stamp_ns`` is time zero; a non-empty name arms that profile first.
+
+        With ``onset.source: platform`` the trigger only arms (and starts watching for the
+        platform's movement); time zero comes from the detected onset.
 
         With ``onset.source: platform`` the trigger only arms (and starts watching for the
         platform's movement); time zero comes from the detected onset.
@@ -322,7 +336,7 @@ class Monitor:
 
     @property
     def trigger_held(self) -> bool:
-        """A trigger waits for the CoM stamps' new time line to be confirmed."""
+        """Tell whether a trigger waits for the CoM stamps' new time line to be confirmed."""
         return self._held_trigger is not None
 
     def _apply_trigger(self, stamp_ns: int, profile_name: str) -> bool:
@@ -504,20 +518,24 @@ class Monitor:
             self._release(recv_ns)
 
     def flush(self) -> None:
-        """Compute every waiting sample now, with what the platform stream has given (the end
-        of a bag, the node stops, a reset)."""
+        """Compute every waiting sample now, with what the platform stream has given.
+
+        At the end of a bag, when the node stops, on a reset.
+        """
         waiting = self._waiting
         while waiting:
             self._compute(*_without_deadline(waiting.popleft()))
 
     @property
     def waiting(self) -> int:
-        """CoM samples waiting for their platform partner."""
+        """Return the number of CoM samples waiting for their platform partner."""
         return len(self._waiting)
 
     def _release(self, now: int) -> None:
-        """Compute the waiting samples, oldest first, whose platform partner has arrived or
-        whose deadline is over."""
+        """Compute the waiting samples whose platform partner has arrived or whose deadline passed.
+
+        Oldest first.
+        """
         waiting, track = self._waiting, self._track
         while waiting:
             head = waiting[0]
@@ -562,8 +580,11 @@ class Monitor:
     # -- reporting ---------------------------------------------------------------------------
 
     def trial_phase(self, now_ns: Optional[int] = None) -> str:
-        """'idle', 'suppressed', 'awaiting onset', 'running' (no profile, or no time given),
-        'before onset', 'perturbation' or 'after perturbation'."""
+        """Return the trial phase.
+
+        'idle', 'suppressed', 'awaiting onset', 'running' (no profile, or no time given), 'before
+        onset', 'perturbation' or 'after perturbation'.
+        """
         trial = self.trial
         if trial.suppressed:
             return "suppressed"

@@ -49,7 +49,7 @@ class Layout:
 
     @classmethod
     def of(cls, settings: MonitorSettings, detail: bool = False) -> "Layout":
-        """The layout for ``settings`` (its axes and primary model)."""
+        """Return the layout for ``settings`` (its axes and primary model)."""
         return cls(settings.axes, settings.primary, detail)
 
     @property
@@ -93,7 +93,7 @@ class Layout:
                                                          if self.detail else 0)
 
     def build(self, sample: MonitorSample) -> list:
-        """The vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
+        """Return the vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
         vec: list = []
         extend, append = vec.extend, vec.append
         for m, s in zip(sample.margins, sample.step):
@@ -141,8 +141,11 @@ class Layout:
                         + ["trial"]) + "\n"
 
     def csv_format(self) -> tuple[str, str, list[int]]:
-        """(row format with a trial time, row format without one, vector index of each
-        value column)."""
+        """Return the row formats with and without a trial time, and the value columns' indices.
+
+        As a tuple (row format with a trial time, row format without one, vector index of each
+        value column).
+        """
         cols = self.csv_columns()
         rest = ",".join(f for _, _, f in cols) + ",%d\n"
         return "%d,%.17g," + rest, "%d,%s," + rest, [i for _, i, _ in cols]
@@ -166,7 +169,10 @@ class OutMsg:
 
     @property
     def latched(self) -> bool:
-        """Published transient-local: the step flags, so a late subscriber sees the state."""
+        """Tell whether the topic is published transient-local.
+
+        The step flags are, so a late subscriber sees the state.
+        """
         return self.kind == "bool"
 
 
@@ -176,7 +182,9 @@ def _same(name: str) -> str:
 
 def output_messages(settings: MonitorSettings, layout: Layout,
                     topic: Callable[[str], str] = _same) -> list[OutMsg]:
-    """The node's publications for one sample, in publishing order (README, "The live node").
+    """Return the node's publications for one sample, in publishing order.
+
+    See README, "The live node".
 
     Parameters
     ----------
@@ -224,8 +232,11 @@ def output_messages(settings: MonitorSettings, layout: Layout,
 
 
 def bos_corners(src: Sequence) -> list[tuple[Any, Any]]:
-    """The adjusted BoS rectangle's corners (x, y) from ``(forward, backward, left, right)``:
-    front-left, front-right, back-right, back-left (a closed outline for RViz/Foxglove)."""
+    """Return the adjusted BoS rectangle's corners (x, y).
+
+    From ``(forward, backward, left, right)``: front-left, front-right, back-right, back-left (a
+    closed outline for RViz/Foxglove).
+    """
     fwd, bwd, left, right = src
     return [(fwd, left), (fwd, right), (bwd, right), (bwd, left)]
 
@@ -234,8 +245,10 @@ _F64 = struct.Struct("<4sd")
 
 
 def encoder(msg: OutMsg) -> Callable[[int, Sequence], bytes]:
-    """A function ``(stamp_ns, vector) -> CDR bytes`` of ``msg`` (built once, called per
-    sample)."""
+    """Return a function ``(stamp_ns, vector) -> CDR bytes`` of ``msg``.
+
+    Built once, called per sample.
+    """
     src = msg.src
     if msg.kind == "f64":
         pack, enc = _F64.pack, cdr.ENCAPSULATION_LE

@@ -1,10 +1,10 @@
 """The platform state at a CoM sample's own stamp: the platform stream's recent samples.
 
-The CoM and the platform come from independent drivers, so the platform sample that belongs
-to a CoM sample (the same stamp, or the two that bracket it) may arrive before or after it.
+The CoM and the platform come from independent drivers, so the platform sample that belongs to a
+CoM sample (the same stamp, or the two that bracket it) may arrive before or after it.
 :class:`PlatformTrack` holds the platform samples in stamp order and answers
-:meth:`PlatformTrack.state_at`; :class:`~mos_monitor.pipeline.monitor.Monitor` makes a CoM sample wait
-(bounded) until :meth:`PlatformTrack.covers` its stamp. No ROS import.
+:meth:`PlatformTrack.state_at`; :class:`~mos_monitor.pipeline.monitor.Monitor` makes a CoM sample
+wait (bounded) until :meth:`PlatformTrack.covers` its stamp. No ROS import.
 """
 
 from __future__ import annotations
@@ -56,8 +56,10 @@ class PlatformTrack:
         return self.stamps[-1] if self.stamps else None
 
     def add(self, stamp_ns: int, position: Vector3, velocity: Vector3) -> None:
-        """Append a sample; its stamp must be greater than :attr:`newest_ns` (the caller
-        checks)."""
+        """Append a sample; its stamp must be greater than :attr:`newest_ns`.
+
+        The caller checks.
+        """
         stamps = self.stamps
         stamps.append(stamp_ns)
         self.positions.append(position)
@@ -68,8 +70,10 @@ class PlatformTrack:
             del self.velocities[:self.capacity]
 
     def covers(self, stamp_ns: int) -> bool:
-        """True once a sample at or after ``stamp_ns`` has arrived: the state at that stamp
-        can no longer change."""
+        """Return True once a sample at or after ``stamp_ns`` has arrived.
+
+        Then the state at that stamp can no longer change.
+        """
         return bool(self.stamps) and self.stamps[-1] >= stamp_ns
 
     def state_at(self, stamp_ns: int) -> tuple[Optional[Vector3], Optional[Vector3], str, str]:

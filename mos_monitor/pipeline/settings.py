@@ -83,7 +83,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "static forward BoS bound mu_max (toe) in the platform frame, m along axes.forward",
               read_only=False, minimum=-2.0, maximum=2.0),
     ParamSpec("bos.backward", -0.06,
-              "static backward BoS bound mu_min (heel) in the platform frame, m along axes.forward",
+              "static backward BoS bound mu_min (heel) in the platform frame, "
+              "m along axes.forward",
               read_only=False, minimum=-2.0, maximum=2.0),
     ParamSpec("bos.left", 0.15,
               "static left BoS bound (lateral edge of the left foot) in the platform frame, m "
@@ -276,7 +277,7 @@ class MonitorSettings:
 
 
 def _optional(values: Mapping[str, Any], name: str) -> Optional[float]:
-    """A measurement that may be "not measured" (exactly -1)."""
+    """Return a measurement that may be "not measured" (exactly -1)."""
     value = float(values[name])
     if value == -1.0:
         return None
@@ -293,7 +294,7 @@ def parse_lab_axis(value: str) -> tuple[int, float]:
 
 
 def static_bounds(values: Mapping[str, Any]) -> dict[str, Bounds]:
-    """The ``bos.*`` parameters as :class:`Bounds` per axis (checked: upper > lower)."""
+    """Return the ``bos.*`` parameters as :class:`Bounds` per axis (checked: upper > lower)."""
     out = {}
     for axis, (upper, lower) in {"sagittal": ("bos.forward", "bos.backward"),
                                  "frontal": ("bos.left", "bos.right")}.items():

@@ -76,12 +76,14 @@ class StampGuard:
 
     @property
     def candidate_ns(self) -> Optional[int]:
-        """The newest stamp of a possible new time line not yet confirmed, ns (or None)."""
+        """Return the newest stamp of a possible new time line not yet confirmed, ns (or None)."""
         return self._cand_stamp if self._cand_count else None
 
     def check(self, stamp_ns: int, recv_ns: int) -> Verdict:
-        """Judge ``stamp_ns`` received at ``recv_ns``; on OK and NEW_LINE_* it becomes the
-        reference."""
+        """Judge ``stamp_ns`` received at ``recv_ns``.
+
+        On OK and NEW_LINE_* it becomes the reference.
+        """
         last = self.stamp_ns
         if last is None:
             self.stamp_ns, self.recv_ns = stamp_ns, recv_ns

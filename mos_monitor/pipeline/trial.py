@@ -92,7 +92,7 @@ class MonitorSample:
 
     @property
     def step_predicted(self) -> bool:
-        """The primary model's debounced flag."""
+        """Return the primary model's debounced flag."""
         return self.step[self.primary]
 
 
@@ -139,7 +139,10 @@ class LostTriggerCheck:
         self.moving = False
 
     def check(self, stamp_ns: int, vel: tuple, trial: TrialState) -> str:
-        """The fault detail if this platform sample starts an unexplained movement, else ''."""
+        """Return the fault detail if this platform sample starts an unexplained movement.
+
+        Else ''.
+        """
         speed = math.sqrt(sum(vel[i] * vel[i] for i, _ in self.axes))
         if self.moving:
             if speed < 0.5 * self.threshold:

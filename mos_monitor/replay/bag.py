@@ -58,7 +58,7 @@ class BagResult:
 
 
 def output_paths(out_dir: Path, stem: str, figure: bool) -> dict[str, Path]:
-    """The per-bag outputs (figures beyond the first trial are named at run time)."""
+    """Return the per-bag outputs (figures beyond the first trial are named at run time)."""
     paths = {"bag": out_dir / f"{stem}_mos", "csv": out_dir / f"{stem}.csv",
              "summary_csv": out_dir / f"{stem}_summary.csv",
              "summary_txt": out_dir / f"{stem}_summary.txt"}

@@ -69,9 +69,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
-    """The replay's own options, and the command line for rcl: ``args[0]`` the program, then
-    the ``--ros-args`` sections as given (so that they mean what they mean to the node); when
-    no params file is given at all, the package's ``config/mos_monitor.yaml`` first."""
+    """Return the replay's own options, and the command line for rcl.
+
+    The command line: ``args[0]`` the program, then the ``--ros-args`` sections as given (so that
+    they mean what they mean to the node); when no params file is given at all, the package's
+    ``config/mos_monitor.yaml`` first.
+    """
     ros, rest = split_ros_args(list(argv))
     args = build_parser().parse_args(rest)
     if args.jobs < 1:
@@ -84,9 +87,11 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
 
 
 def own_ros_args(args: argparse.Namespace) -> list[str]:
-    """The replay's own ``-r``, ``--params-file`` and ``-p``, as the node's own ROS arguments
-    (``cli_args``): rcl applies a node's own arguments over the process's, so they override
-    the ``--ros-args`` sections; among them, files in order and then ``-p``."""
+    """Return the replay's own ``-r``, ``--params-file`` and ``-p`` as the node's ROS arguments.
+
+    These are ``cli_args``: rcl applies a node's own arguments over the process's, so they override
+    the ``--ros-args`` sections; among them, files in order and then ``-p``.
+    """
     own = [t for r in args.remap for t in ("-r", r)]
     own += [t for f in args.params_file for t in ("--params-file", f)]
     own += [t for p in args.param for t in ("-p", p)]
@@ -114,8 +119,10 @@ def configuration(args: argparse.Namespace, rcl_args: Sequence[str]) -> tuple[di
 
 
 def _unique_stems(bags: Sequence[Path]) -> list[str]:
-    """Output stems, one per bag, all different (``a``, ``a_2``, ...) and never ``summary``
-    (the name of the all-bags summary)."""
+    """Return output stems, one per bag, all different (``a``, ``a_2``, ...).
+
+    Never ``summary`` (the name of the all-bags summary).
+    """
     stems: list[str] = []
     taken = {"summary"}
     for bag in bags:
@@ -130,7 +137,7 @@ def _unique_stems(bags: Sequence[Path]) -> list[str]:
 
 
 def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
-    """The whole command; returns the exit code."""
+    """Run the whole command; return the exit code."""
     stdout = stdout or sys.stdout
     stderr = stderr or sys.stderr
 
@@ -180,7 +187,7 @@ def run(argv: Sequence[str], stdout=None, stderr=None) -> int:
 def _replay_all(args: argparse.Namespace, bags: list[Path], stems: list[str], out_dir: Path,
                 overrides: dict, topics: dict, stdout, stderr, err: Callable[[str], None]
                 ) -> int:
-    """The bags into ``out_dir`` (whose lock this run holds); returns the exit code."""
+    """Replay the bags into ``out_dir`` (whose lock this run holds); return the exit code."""
     figure = not args.no_figure
     if not args.force:
         existing = [str(p) for stem in stems for p in output_paths(out_dir, stem, figure).values()
@@ -268,8 +275,11 @@ def _print_result(res: BagResult, quiet: bool, stdout, stderr) -> None:
 
 
 def _worker_init() -> None:
-    """--jobs workers: Ctrl-C is the parent's to handle; SIGTERM (the pool ending them) kills
-    them quietly, and the parent removes what they left (:func:`_remove_temporaries`)."""
+    """Set up a --jobs worker: Ctrl-C is the parent's to handle.
+
+    SIGTERM (the pool ending them) kills them quietly, and the parent removes what they left
+    (:func:`_remove_temporaries`).
+    """
     child_signals()
 
 

@@ -1,5 +1,6 @@
-"""A figure like the paper's Fig. 2A for one trial: platform acceleration above, the three
-models' margins below.
+"""A figure like the paper's Fig. 2A for one trial.
+
+Platform acceleration above, the three models' margins below.
 
 * Top: the planned platform acceleration of the armed profile (the schedule, black) and the
   measured one (the finite difference of the recorded platform velocity, light grey), with the
@@ -92,7 +93,7 @@ def plot_window(profile: Optional[PerturbationProfile]) -> tuple[float, float]:
 
 
 def select_side(profile: Optional[PerturbationProfile], axes: Sequence[str]) -> Selection:
-    """The margin the perturbation threatens: opposite to the first planned acceleration.
+    """Return the margin the perturbation threatens: opposite to the first planned acceleration.
 
     A platform accelerating backward (p1 < 0) throws the CoM forward relative to the feet, so
     the forward margin ξ+ is the one that shrinks (Fig. 2A). With two moving axes, the one with
@@ -125,7 +126,8 @@ def pulse_boundaries(profile: Optional[PerturbationProfile], axis: str) -> list[
     schedule = profile.axis(axis)
     pulses = sorted(schedule.pulses, key=lambda p: p.start)
     if len(pulses) == 2 and math.isclose(pulses[0].end, pulses[1].start, abs_tol=1e-9):
-        return [(pulses[0].start, "A$_0$"), (pulses[0].end, "A$_f$ = D$_0$"), (pulses[1].end, "D$_f$")]
+        return [(pulses[0].start, "A$_0$"), (pulses[0].end, "A$_f$ = D$_0$"),
+                (pulses[1].end, "D$_f$")]
     if len(pulses) == 2:
         return [(pulses[0].start, "A$_0$"), (pulses[0].end, "A$_f$"), (pulses[1].start, "D$_0$"),
                 (pulses[1].end, "D$_f$")]
@@ -177,11 +179,13 @@ def render(path: Path, *, title: str, profile: Optional[PerturbationProfile],
         ok = dt > 0
         acc = np.diff(v)[ok] / dt[ok]
         mid = (t[1:] + t[:-1])[ok] / 2
-        top.plot(mid, acc, color="0.75", linewidth=0.8, label="measured (d/dt of platform velocity)")
+        top.plot(mid, acc, color="0.75", linewidth=0.8,
+                 label="measured (d/dt of platform velocity)")
     if profile is not None:
         grid = np.linspace(lo, hi, 4001)
         grid = np.unique(np.concatenate(
-            [grid] + [np.array([b - 1e-9, b]) for b, _ in pulse_boundaries(profile, selection.axis)]))
+            [grid] + [np.array([b - 1e-9, b])
+                      for b, _ in pulse_boundaries(profile, selection.axis)]))
         top.plot(grid, profile.axis(selection.axis).accel(grid), color="k", linewidth=1.4,
                  label=f"planned ({profile.name})")
     previous, level = None, 0
@@ -209,7 +213,8 @@ def render(path: Path, *, title: str, profile: Optional[PerturbationProfile],
         if tp is not None:
             style = STYLES[m]
             bottom.axvline(tp, color=style["color"], linestyle="--", linewidth=1.0)
-            bottom.annotate(f"step predicted ({style['label'].split(' ')[0]})", (tp, 0.02 + 0.07 * k),
+            bottom.annotate(f"step predicted ({style['label'].split(' ')[0]})",
+                            (tp, 0.02 + 0.07 * k),
                             xycoords=("data", "axes fraction"), xytext=(3, 0),
                             textcoords="offset points", fontsize=7, color=style["color"])
     if observed_step is not None:

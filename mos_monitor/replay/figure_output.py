@@ -60,7 +60,7 @@ class _Figure:
 
 
 def _figure_child(conn, fig: "_Figure", path: Path, res: TrialResult, stem: str) -> None:
-    """A figure process: draws one figure into ``path``, says 'ok' or the error."""
+    """Run a figure process: draw one figure into ``path``, say 'ok' or the error."""
     child_signals()
     try:
         fig.render(path, res, stem)

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
 def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: str,
             out: OutputBag, csv: "CsvSink", result: BagResult, writers: list) -> dict:
-    """The hot loop: every message, in order, through one Monitor."""
+    """Run the hot loop: every message, in order, through one Monitor."""
     run = _Run(job, settings, out, csv, writers)
     run.stream(bag, topics, step_topic)
     result.samples, result.computed = run.samples, run.computed
@@ -102,8 +102,10 @@ class _Run:
     # -- trials ---------------------------------------------------------------------------------
 
     def _check_trial(self) -> None:
-        """Register the Monitor's current trial if it is new (after any call that may begin
-        one)."""
+        """Register the Monitor's current trial if it is new.
+
+        Called after any call that may begin one.
+        """
         trial = self.monitor.trial
         if trial is self.seen_trial:
             return
@@ -134,7 +136,10 @@ class _Run:
         self.open.append(_OpenTrial(trial, tracker, wants))
 
     def _figure_of(self, entry: _OpenTrial) -> Optional["_Figure"]:
-        """The trial's figure collector, made (from the recent samples) when first needed."""
+        """Return the trial's figure collector, made when first needed.
+
+        It is made from the recent samples.
+        """
         if entry.figure is None and entry.wants_figure:
             entry.figure = _Figure(entry.tracker, self.settings, self.layout, self.ring_com,
                                    self.ring_platform)

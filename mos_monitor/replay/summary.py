@@ -81,14 +81,19 @@ class TrialResult:
 
     @property
     def has_data(self) -> bool:
-        """False when no computed sample lies inside the window: the trial's ξmin and step
-        verdicts are unknown ("no data"), not "no step"."""
+        """Tell whether a computed sample lies inside the window.
+
+        False when none does: the trial's ξmin and step verdicts are unknown ("no data"), not "no
+        step".
+        """
         return self.window_samples > 0
 
 
 class _Nearest:
-    """The sample nearest in time to ``target``, from samples offered in increasing time: the
-    last one before the target or the first one at or after it."""
+    """The sample nearest in time to ``target``, from samples offered in increasing time.
+
+    The last one before the target or the first one at or after it.
+    """
 
     __slots__ = ("target", "t", "values", "done")
 
@@ -169,7 +174,7 @@ class TrialTracker:
         return self.w1
 
     def observe_step(self, stamp_ns: int) -> None:
-        """A /sim/step message; the first one at or after the trial start counts."""
+        """Observe a /sim/step message; the first one at or after the trial start counts."""
         t = (stamp_ns - self.start_ns) * 1e-9
         if self.t_step is not None or t < 0.0:
             return
@@ -180,8 +185,11 @@ class TrialTracker:
             self._step.offer(*self.last)
 
     def add(self, t: float, vec: Sequence) -> None:
-        """One computed CoM sample: trial time and its vector (ξmin, step flag per model at
-        ``min_index``/``step_index``). The vector is kept by reference, not copied."""
+        """Add one computed CoM sample: trial time and its vector.
+
+        The vector holds ξmin and the step flag per model at ``min_index``/``step_index``. The
+        vector is kept by reference, not copied.
+        """
         self.samples += 1
         if self.first_t is None:
             self.first_t = t
@@ -205,7 +213,7 @@ class TrialTracker:
                 first[k] = t
 
     def finish(self) -> TrialResult:
-        """The result, once the trial has ended (next trigger or end of bag)."""
+        """Return the result, once the trial has ended (next trigger or end of bag)."""
         models = {}
         for k, name in enumerate(MODELS):
             r = ModelResult()
@@ -299,7 +307,7 @@ def csv_row(r: TrialResult) -> list[str]:
 
 
 def write_csv(stream: io.TextIOBase, results: Iterable[TrialResult]) -> None:
-    """The summary as CSV (one row per trial)."""
+    """Write the summary as CSV (one row per trial)."""
     writer = csv.writer(stream, lineterminator="\n")
     writer.writerow(csv_columns())
     for r in results:
@@ -325,7 +333,7 @@ def _mean_sd(values: Sequence[float]) -> str:
 
 
 def format_table(results: Sequence[TrialResult]) -> str:
-    """The trials as a Table-4-like text table (margins in cm)."""
+    """Return the trials as a Table-4-like text table (margins in cm)."""
     name_w = max([len(f"{r.bag} #{r.trial}") for r in results] + [12])
     prof_w = max([len(r.profile or "(static)") for r in results] + [7])
     head1 = (f"{'trial':<{name_w}}  {'profile':<{prof_w}}  {'ξmin (cm)':^23}  "
@@ -341,7 +349,8 @@ def format_table(results: Sequence[TrialResult]) -> str:
             if r.has_data else f"{'no data':>14}"
         observed = f"{r.t_observed_step:.2f} s" if r.observed_step else \
             "no" if r.has_data else "—"
-        lines.append(f"{r.bag + ' #' + str(r.trial):<{name_w}}  {(r.profile or '(static)'):<{prof_w}}"
+        lines.append(f"{r.bag + ' #' + str(r.trial):<{name_w}}  "
+                     f"{(r.profile or '(static)'):<{prof_w}}"
                      f"  {mins}  {peak}  {steps}  {observed:>8}")
         if r.note:
             lines.append(f"{'':<{name_w}}  note: {r.note}")
@@ -364,8 +373,8 @@ def format_table(results: Sequence[TrialResult]) -> str:
                          + (f"  ({left_out} trial{'s' if left_out != 1 else ''} without data "
                             "left out)" if left_out else ""))
     lines.append("")
-    lines.append(f"ξmin: minimum margin over [first planned acceleration, last + {POST_WINDOW_S:g} s],"
-                 " cut at an observed step (/sim/step);")
+    lines.append("ξmin: minimum margin over [first planned acceleration, "
+                 f"last + {POST_WINDOW_S:g} s], cut at an observed step (/sim/step);")
     lines.append("ξ at peak v: at the sample nearest to the peak planned platform velocity; "
                  "step predicted: ξmin < 0 (debounced) in the window;")
     lines.append("no data: no computed sample in the window (neither yes nor no; not in "

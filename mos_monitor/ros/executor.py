@@ -20,8 +20,10 @@ DEFAULT_EXECUTOR = "events"
 
 
 def make_executor(kind: str = DEFAULT_EXECUTOR, context: Optional[Context] = None):
-    """A single-threaded executor: ``single`` (rclpy's SingleThreadedExecutor) or ``events``
-    (rclpy.experimental.EventsExecutor)."""
+    """Return a single-threaded executor.
+
+    ``single`` (rclpy's SingleThreadedExecutor) or ``events`` (rclpy.experimental.EventsExecutor).
+    """
     if kind == "events":
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
@@ -58,8 +60,10 @@ class StopFlag:
 
 def spin_until_stopped(node: Node, stop: StopFlag, executor_kind: str = DEFAULT_EXECUTOR
                        ) -> None:
-    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set (or the
-    node's context is shut down)."""
+    """Spin ``node`` with ``spin_once(timeout_sec=0.1)`` until ``stop`` is set.
+
+    Or until the node's context is shut down.
+    """
     executor = make_executor(executor_kind, node.context)
     executor.add_node(node)
     try:

@@ -48,7 +48,11 @@ CLOCK_JUMP_BACK_S = 0.1
 
 
 def input_qos(reliable: bool) -> QoSProfile:
-    """QoS of the com and platform subscriptions.
+    """Return the QoS of the com and platform subscriptions.
+
+    Sensor data (best effort, volatile) unless ``reliable``; keep-last 100 rather than the
+    sensor-data profile's 5, so that a short stall of the process (a loaded 2-core lab PC) at a 1
+    kHz input rate queues samples instead of dropping them. The depth costs no latency.
 
     Sensor data (best effort, volatile) unless ``reliable``; keep-last 100 rather than the
     sensor-data profile's 5, so that a short stall of the process (a loaded 2-core lab PC) at a
@@ -87,16 +91,21 @@ FAULT_LOG_PERIOD_S = 5.0
 
 
 def _raw_sender(pub) -> Callable[[bytes], None]:
-    """How to publish CDR bytes on ``pub``: its handle's ``publish_raw`` (rclpy's own call
-    under ``Publisher.publish``, without the per-call type checks: 2.2 against 3.7 µs), or
-    ``Publisher.publish`` where the handle has no such method."""
+    """Return how to publish CDR bytes on ``pub``.
+
+    Its handle's ``publish_raw`` (rclpy's own call under ``Publisher.publish``, without the
+    per-call type checks: 2.2 against 3.7 µs), or ``Publisher.publish`` where the handle has no
+    such method.
+    """
     send = getattr(pub.handle, "publish_raw", None)
     return send if callable(send) else pub.publish
 
 
 class Publications:
-    """The node's publishers, one per topic of :func:`~mos_monitor.pipeline.outputs.output_messages`,
-    and for each possible primary model the plan of one sample: (topic, encoder) pairs.
+    """The node's publishers, and for each possible primary model the plan of one sample.
+
+    One publisher per topic of :func:`~mos_monitor.pipeline.outputs.output_messages`; a plan is
+    (topic, encoder) pairs.
 
     Messages go out as CDR bytes built by the encoders the replay's output bag uses too (about
     a fifth of the cost of building message objects, which matters at 26 topics per sample and
@@ -112,8 +121,10 @@ class Publications:
         self.rebuild(settings)
 
     def rebuild(self, settings: MonitorSettings) -> None:
-        """(Re)make the plans, e.g. after the static bounds changed (a disabled axis's bounds
-        are constants in ~/bos); publishers are made once per topic."""
+        """Make the plans anew, e.g. after the static bounds changed.
+
+        A disabled axis's bounds are constants in ~/bos; publishers are made once per topic.
+        """
         for primary in range(len(MODELS)):
             layout = Layout(settings.axes, primary)
             plan, flags = [], []
@@ -146,8 +157,10 @@ class Publications:
 
 
 def _guarded(method: Callable) -> Callable:
-    """A callback that logs (throttled) and counts an unexpected exception instead of letting
-    it end the node: bad input must never stop the monitor."""
+    """Return a callback that logs (throttled) and counts an unexpected exception.
+
+    Instead of letting it end the node: bad input must never stop the monitor.
+    """
 
     @functools.wraps(method)
     def wrapper(self: "MonitorNode", *args: Any) -> Any:
@@ -165,9 +178,9 @@ def _guarded(method: Callable) -> Callable:
 class MonitorNode(Node):
     """The ``mos_monitor`` node.
 
-    Its parameters are declared from the table (:func:`mos_monitor.ros.rosconfig.declare_parameters`)
-    and take rcl's values: params files and ``-p`` of the context's arguments and of
-    ``cli_args``, and ``parameter_overrides``.
+    Its parameters are declared from the table
+    (:func:`mos_monitor.ros.rosconfig.declare_parameters`) and take rcl's values: params files and
+    ``-p`` of the context's arguments and of ``cli_args``, and ``parameter_overrides``.
 
     Parameters
     ----------
@@ -264,8 +277,8 @@ class MonitorNode(Node):
         self._publish_steps(False)
         self.get_logger().info(
             f"ready: primary model {MODELS[self.monitor.primary]}, axes {', '.join(axes)}, armed "
-            f"profile {self.settings['profile'] or '(none)'}, onset {self.settings['onset.source']},"
-            f" com {self.settings['com.msg_type']}, "
+            f"profile {self.settings['profile'] or '(none)'}, "
+            f"onset {self.settings['onset.source']}, com {self.settings['com.msg_type']}, "
             f"{'reliable' if self.settings['qos.reliable'] else 'best-effort'} inputs")
 
     # -- run-time parameters -----------------------------------------------------------------
@@ -316,14 +329,14 @@ class MonitorNode(Node):
 
     @_guarded
     def _on_com(self, data: bytes) -> None:
-        """A serialized nav_msgs/Odometry (or PointStamped) on ``com``."""
+        """Handle a serialized nav_msgs/Odometry (or PointStamped) on ``com``."""
         fields = self._decode("com", self._decode_com, data)
         if fields is not None:
             self.monitor.on_com(*fields, recv_ns=self.receive_clock())   # point: no velocity
 
     @_guarded
     def _on_platform(self, data: bytes) -> None:
-        """A serialized nav_msgs/Odometry on ``platform``."""
+        """Handle a serialized nav_msgs/Odometry on ``platform``."""
         fields = self._decode("platform", cdr.decode_odometry, data)
         if fields is not None:
             self.monitor.on_platform(*fields, recv_ns=self.receive_clock())
@@ -338,7 +351,7 @@ class MonitorNode(Node):
 
     @_guarded
     def _on_trial_start(self, data: bytes) -> None:
-        """A serialized std_msgs/Header on ``trial_start``."""
+        """Handle a serialized std_msgs/Header on ``trial_start``."""
         fields = self._decode("trial_start", cdr.decode_header, data)
         if fields is None:
             return
@@ -370,7 +383,7 @@ class MonitorNode(Node):
 
     @_guarded
     def _on_bos_markers(self, data: bytes) -> None:
-        """A serialized geometry_msgs/PolygonStamped on ``bos_markers``."""
+        """Handle a serialized geometry_msgs/PolygonStamped on ``bos_markers``."""
         fields = self._decode("bos_markers", cdr.decode_polygon_stamped, data)
         if fields is not None:
             self.monitor.on_bos_markers(*fields)
@@ -378,8 +391,10 @@ class MonitorNode(Node):
     # -- what is wrong with the inputs, on the console ---------------------------------------
 
     def _log_fault(self, name: str, fault) -> None:
-        """The Monitor's ``on_fault``: the first of each kind at once, then at most every
-        FAULT_LOG_PERIOD_S with the count since."""
+        """Log a fault: the Monitor's ``on_fault``.
+
+        The first of each kind at once, then at most every FAULT_LOG_PERIOD_S with the count since.
+        """
         now = time.monotonic()
         last = self._fault_logged.get(name)
         if last is not None and now - last[0] < FAULT_LOG_PERIOD_S:
@@ -403,8 +418,10 @@ class MonitorNode(Node):
         self.monitor.input_fault("input_qos_incompatible", detail)
 
     def _check_publishers(self) -> None:
-        """Publishers of another type on an input topic never reach the subscription and DDS
-        says nothing: name them (once each)."""
+        """Name the publishers of another type on an input topic (once each).
+
+        They never reach the subscription and DDS says nothing.
+        """
         for role, sub in self._input_subs.items():
             expected = self._inputs[role][1]
             for info in self.get_publishers_info_by_topic(sub.topic_name):
@@ -450,7 +467,7 @@ class MonitorNode(Node):
         self._diag_pub.publish(array)
 
     def diagnostics_records(self, elapsed_s: float) -> list[StatusRecord]:
-        """The statuses for the period that just ended (also used by tests)."""
+        """Return the statuses for the period that just ended (also used by tests)."""
         now_ns = self.get_clock().now().nanoseconds
         records = self._diag.report(self.monitor, elapsed_s, step_predicted=self._last_step,
                                     now_ns=now_ns, primary=MODELS[self.monitor.primary])
@@ -482,8 +499,10 @@ class _OptionParser(argparse.ArgumentParser):
 
 
 def program_options(own: Sequence[str]) -> argparse.Namespace:
-    """The node's own options, from the arguments that are not ROS arguments
-    (:func:`mos_monitor.ros.rosconfig.program_args` without the program name): ``--executor``.
+    """Return the node's own options: ``--executor``.
+
+    From the arguments that are not ROS arguments (:func:`mos_monitor.ros.rosconfig.program_args`
+    without the program name).
 
     Raises
     ------
@@ -499,8 +518,9 @@ def program_options(own: Sequence[str]) -> argparse.Namespace:
 
 
 def start(args: Sequence[str]) -> tuple[MonitorNode, argparse.Namespace]:
-    """The node that the command line ``args`` (``args[0]`` the program) configures, in a new
-    context initialised with them, and the node's own options.
+    """Return the node that the command line ``args`` configures, and the node's own options.
+
+    ``args[0]`` is the program; the node is in a new context initialised with them.
 
     Raises
     ------
@@ -519,8 +539,10 @@ def start(args: Sequence[str]) -> tuple[MonitorNode, argparse.Namespace]:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Console entry point ``mos_monitor``. Returns the exit code (0, or 2 for a bad
-    configuration)."""
+    """Console entry point ``mos_monitor``.
+
+    Returns the exit code (0, or 2 for a bad configuration).
+    """
     args = list(sys.argv if argv is None else argv)
     stop = StopFlag().install()
     try:

@@ -1,9 +1,9 @@
-"""``play``: publish a bag's messages onto the ROS graph in real time.
+r"""``play``: publish a bag's messages onto the ROS graph in real time.
 
 For exercising the live node without a lab::
 
     ros2 run mos_monitor play bags/large_backward --clock
-    ros2 run mos_monitor play trial.mcap --rate 0.5 --start-offset 1.5 --topics /com /platform \\
+    ros2 run mos_monitor play trial.mcap --rate 0.5 --start-offset 1.5 --topics /com /platform \
         --ros-args -r /com:=/mocap/com
 
 The messages are published exactly as recorded (the raw CDR bytes, so header stamps are the
@@ -83,9 +83,11 @@ def message_class(msgtype: str):
 
 
 def decoder(msgtype: str, cls) -> Callable[[bytes], object]:
-    """A function that raises if the bytes are not a valid ``msgtype``: the replay's own
-    decoders for the types it reads (so that play and replay find the same messages damaged),
-    rclpy's deserializer for any other type."""
+    """Return a function that raises if the bytes are not a valid ``msgtype``.
+
+    The replay's own decoders for the types it reads (so that play and replay find the same
+    messages damaged), rclpy's deserializer for any other type.
+    """
     if msgtype in cdr.DECODERS:
         return cdr.DECODERS[msgtype]
     from rclpy.serialization import deserialize_message
@@ -93,8 +95,10 @@ def decoder(msgtype: str, cls) -> Callable[[bytes], object]:
 
 
 class _Gaps:
-    """Gaps in bag time longer than ``--max-gap``: how much of each is played, and the
-    warnings (the first :data:`GAPS_LISTED` one by one, then a count at the end)."""
+    """Gaps in bag time longer than ``--max-gap``: how much of each is played, and the warnings.
+
+    The first :data:`GAPS_LISTED` one by one, then a count at the end.
+    """
 
     def __init__(self, max_gap_s: float, skip: bool) -> None:
         self.limit_ns = None if math.isinf(max_gap_s) else int(round(max_gap_s * 1e9))

@@ -67,7 +67,7 @@ class CommandLineError(ConfigurationError):
 
 
 def describe(exc: ConfigurationError) -> str:
-    """The one-line text of a configuration error, the same for the node and the replay."""
+    """Return the one-line text of a configuration error, the same for the node and the replay."""
     if isinstance(exc, CommandLineError):
         return f"{exc.field}: {exc.reason}"
     return f"parameter {exc.field}: {exc.reason}"
@@ -76,8 +76,10 @@ def describe(exc: ConfigurationError) -> str:
 # -- the command line -------------------------------------------------------------------------
 
 def _rcl_error(exc: Exception) -> CommandLineError:
-    """An exception of rcl's argument parser as a CommandLineError, without rcl's source
-    locations."""
+    """Return an exception of rcl's argument parser as a CommandLineError.
+
+    Without rcl's source locations.
+    """
     if type(exc).__name__ == "UnknownROSArgsError":
         unknown = str(exc)
         try:
@@ -93,8 +95,9 @@ def _rcl_error(exc: Exception) -> CommandLineError:
 
 
 def program_args(args: Sequence[str]) -> list[str]:
-    """``args`` (``args[0]`` the program) without the ROS arguments, by rcl
-    (:func:`rclpy.utilities.remove_ros_args`).
+    """Return ``args`` (``args[0]`` the program) without the ROS arguments.
+
+    Removed by rcl (:func:`rclpy.utilities.remove_ros_args`).
 
     Raises
     ------
@@ -110,7 +113,9 @@ def program_args(args: Sequence[str]) -> list[str]:
 
 
 def split_ros_args(args: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(the ``--ros-args ... [--]`` sections of ``args``, markers included; everything else).
+    """Split ``args`` into its ``--ros-args ... [--]`` sections and everything else.
+
+    Returns (the sections, markers included; everything else).
 
     Only where :func:`program_args` cannot be used: outside a section rcl still takes
     ``name:=value`` for a (deprecated) remap, which is how the replay's own ``-p``/``-r`` values
@@ -132,7 +137,7 @@ def split_ros_args(args: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def params_files(args: Sequence[str]) -> list[str]:
-    """The ``--params-file`` paths in the ``--ros-args`` sections of ``args``.
+    """Return the ``--params-file`` paths in the ``--ros-args`` sections of ``args``.
 
     Only to check each file (:func:`check_params_file`): rclpy has no call that lists the
     files rcl read. rcl itself reads them (:func:`init_context`).
@@ -151,8 +156,10 @@ def _check_readable(path: str) -> None:
 
 
 def init_context(args: Sequence[str]) -> Context:
-    """A new rclpy context initialised with ``args`` (rcl reads the ROS arguments and the
-    params files). No signal handlers are installed: the caller has its own.
+    """Return a new rclpy context initialised with ``args``.
+
+    rcl reads the ROS arguments and the params files. No signal handlers are installed: the caller
+    has its own.
 
     Raises
     ------
@@ -180,11 +187,15 @@ def shutdown_context(context: Context) -> None:
 # -- params files -----------------------------------------------------------------------------
 
 def file_sections(path: str) -> list[str]:
-    """The node names a params file has sections for, as rcl names them: the keys down to each
-    ``ros__parameters``, joined by ``/`` (``lab: {mos_monitor: {ros__parameters: ...}}`` is
-    ``lab/mos_monitor``). Every key is taken as written (rcl reads node names as strings)."""
+    """Return the node names a params file has sections for, as rcl names them.
+
+    The keys down to each ``ros__parameters``, joined by ``/`` (``lab: {mos_monitor:
+    {ros__parameters: ...}}`` is ``lab/mos_monitor``). Every key is taken as written (rcl reads
+    node names as strings).
+    """
     with open(path, encoding="utf-8") as f:
-        data = yaml.load(f, Loader=yaml.BaseLoader)  # noqa: S506 - BaseLoader builds only str/list/dict
+        # BaseLoader builds only str/list/dict
+        data = yaml.load(f, Loader=yaml.BaseLoader)  # noqa: S506
     out: list[str] = []
 
     def walk(prefix: str, mapping: Mapping) -> None:
@@ -202,8 +213,10 @@ def file_sections(path: str) -> list[str]:
 
 
 def section_matches(section: str, fqn: str) -> bool:
-    """Whether rcl applies a params-file section to the node ``fqn``: rclpy's rule (a leading
-    ``/`` is implied; ``/*`` stands for one name, ``/**`` for any number of them).
+    """Tell whether rcl applies a params-file section to the node ``fqn``.
+
+    rclpy's rule: a leading ``/`` is implied; ``/*`` stands for one name, ``/**`` for any number of
+    them.
 
     rclpy applies the rule inside its C++ extension and has no call for it; the tests check this
     function against the overrides rcl gives real nodes.
@@ -240,8 +253,11 @@ def check_params_file(path: str, fqn: str) -> None:
 
 def parameter_descriptor(spec: ParamSpec, choices: Optional[Sequence[str]] = None
                          ) -> ParameterDescriptor:
-    """The ROS descriptor of one :class:`ParamSpec`: type, description (with units), range,
-    read-only flag, and the choices in ``additional_constraints``."""
+    """Return the ROS descriptor of one :class:`ParamSpec`.
+
+    Type, description (with units), range, read-only flag, and the choices in
+    ``additional_constraints``.
+    """
     kind = spec.kind
     ptype = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
              float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
@@ -265,7 +281,9 @@ def parameter_descriptor(spec: ParamSpec, choices: Optional[Sequence[str]] = Non
 
 def type_error(spec: ParamSpec, given: Any = None, known: bool = True) -> str:
     """Why a value of the wrong type was refused, with the YAML pitfall behind it if it is one.
-    ``given`` is the value as rcl read it (``known`` False: it could not be seen)."""
+
+    ``given`` is the value as rcl read it (``known`` False: it could not be seen).
+    """
     if not known:
         return f"expected {_TYPE_WORDS[spec.kind]}, got a value of another type"
     hint = ""
@@ -278,10 +296,12 @@ def type_error(spec: ParamSpec, given: Any = None, known: bool = True) -> str:
 
 def _override_values(node: Node, node_name: str, kwargs: Mapping[str, Any]
                      ) -> Optional[dict[str, Any]]:
-    """Every parameter value rcl has for ``node`` (params files, ``-p``,
-    ``parameter_overrides``) and the ones rclpy declares itself, read from a short-lived twin
-    (same context, name and arguments) that declares them all. None if rclpy cannot declare one
-    (an empty list has no type)."""
+    """Return every parameter value rcl has for ``node``, and the ones rclpy declares itself.
+
+    From params files, ``-p`` and ``parameter_overrides``, read from a short-lived twin (same
+    context, name and arguments) that declares them all. None if rclpy cannot declare one (an empty
+    list has no type).
+    """
     try:
         probe = Node(node_name, context=node.context, enable_rosout=False,
                      start_parameter_services=False,
@@ -328,8 +348,9 @@ def _declare(node: Node, spec: ParamSpec, descriptor: ParameterDescriptor,
 def declare_parameters(node: Node, node_name: str = NODE_NAME,
                        node_kwargs: Mapping[str, Any] | None = None,
                        params_files: Sequence[str] = ()) -> tuple[dict[str, ParamValue], dict]:
-    """Declare every parameter of the table on ``node``, with its descriptor; the values are
-    rcl's overrides for the node, else the defaults.
+    """Declare every parameter of the table on ``node``, with its descriptor.
+
+    The values are rcl's overrides for the node, else the defaults.
 
     Parameters
     ----------
@@ -411,8 +432,9 @@ class Configuration:
 def read(args: Sequence[str],
          topic_names: Callable[[MonitorSettings], Iterable[str]] = lambda settings: (),
          node_args: Sequence[str] = ()) -> Configuration:
-    """The configuration ``args`` (``args[0]`` the program) gives node ``mos_monitor``, read
-    exactly as the live node reads it, on a node that is never spun.
+    """Return the configuration ``args`` (``args[0]`` the program) gives node ``mos_monitor``.
+
+    Read exactly as the live node reads it, on a node that is never spun.
 
     ``node_args`` are the node's own ROS arguments (``cli_args``, which rcl applies over
     ``args``). ``topic_names(settings)`` lists the names to resolve. The context is shut down

@@ -146,8 +146,10 @@ class TrialBag:
 
 
 def read_trial_bag(path: Union[str, Path]) -> TrialBag:
-    """Decode a bag written by :func:`write_trial_bag` (directory or bare ``.mcap``), every
-    message whole (read by :mod:`mos_monitor.io.bagread`, decoded by rosbags' typestore)."""
+    """Decode a bag written by :func:`write_trial_bag` (directory or bare ``.mcap``).
+
+    Every message whole: read by :mod:`mos_monitor.io.bagread`, decoded by rosbags' typestore.
+    """
     from ..io.bagread import open_bag
     from ..io.bagwrite import typestore
 
@@ -190,7 +192,7 @@ def read_trial_bag(path: Union[str, Path]) -> TrialBag:
 
 
 def sample_bag_trials(profiles=None) -> dict[str, SimulatedTrial]:
-    """The trials of the shipped sample bags (directory name → trial), all defaults."""
+    """Return the trials of the shipped sample bags (directory name → trial), all defaults."""
     return {name: simulate_trial(profile, seed=seed, profiles=profiles)
             for name, (profile, seed) in SAMPLE_BAGS.items()}
 

@@ -98,7 +98,7 @@ def default_subject() -> Subject:
 
 
 def default_bounds() -> dict[str, Bounds]:
-    """Static foot bounds per axis in the platform frame (toe/heel, left/right edge), m."""
+    """Return static foot bounds per axis in the platform frame (toe/heel, left/right edge), m."""
     return {
         "sagittal": Bounds(BOS_FORWARD, BOS_BACKWARD),
         "frontal": Bounds(BOS_LEFT, BOS_RIGHT),

@@ -137,7 +137,7 @@ class _Pendulum:
                 dth + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
 
     def equilibrium_cop(self, th: float) -> float:
-        """The CoP that holds the pendulum still at θ on a still platform."""
+        """Return the CoP that holds the pendulum still at θ on a still platform."""
         if not self.shear:
             return self.ell * math.sin(th)
         return self.ell * math.sin(th) / (1.0 + self.r)
@@ -153,7 +153,7 @@ def open_loop_response(
     subject: Optional[Subject] = None,
     torque_model: str = "shear",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The simulator's nonlinear pendulum with the CoP held at ``cop`` (no controller).
+    """Return the simulator's nonlinear pendulum with the CoP held at ``cop`` (no controller).
 
     Starting at trial time ``t[0]`` from CoM position ``x0`` (m) and velocity ``v0`` (m/s)
     relative to the ankle, on a platform following ``schedule``; returns the CoM position and
@@ -196,7 +196,14 @@ def _recoverable(
     pend: _Pendulum, th: float, dth: float, k0: int, direction: int, cop_limit: float,
     accel: np.ndarray, k_end: int, sim_dt: float, stride: int = 5, horizon: float = 4.0,
 ) -> bool:
-    """Can the ankle strategy still stop a fall in ``direction`` from (θ, θ̇) at step ``k0``?
+    """Tell whether the ankle strategy can still stop a fall in ``direction`` from (θ, θ̇).
+
+    (θ, θ̇) is the state at step ``k0``.
+
+    The CoP (relative to the pivot) is held at ``cop_limit``, the boundary in the fall direction,
+    and the platform follows ``accel`` (per simulation step) from ``k0`` on. Recoverable when, once
+    the platform has stopped accelerating (step ``k_end``), the CoM moves back from the boundary or
+    has not passed the balance point of the held CoP.
 
     The CoP (relative to the pivot) is held at ``cop_limit``, the boundary in the fall direction,
     and the platform follows ``accel`` (per simulation step) from ``k0`` on. Recoverable when,

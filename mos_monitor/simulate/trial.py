@@ -140,8 +140,10 @@ class SimulatedTrial:
         return self.step_onset_s is not None
 
     def measured_relative(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
-        """Measured CoM position and velocity relative to the platform on ``axis`` (m, m/s),
-        as the live node computes them (CoM minus platform, lab axis of ``axis``)."""
+        """Return measured CoM position and velocity relative to the platform on ``axis`` (m, m/s).
+
+        As the live node computes them (CoM minus platform, lab axis of ``axis``).
+        """
         k = LAB_AXIS[axis]
         return (self.com_position[:, k] - self.platform_position[:, k],
                 self.com_velocity[:, k] - self.platform_velocity[:, k])
@@ -167,8 +169,12 @@ def _resolve_profile(
     return table[profile]
 
 
-def _apply_axis(profile: PerturbationProfile, axis: Optional[str]) -> tuple[PerturbationProfile, bool]:
-    """The profile to simulate when ``axis`` is requested; True if it is the named profile."""
+def _apply_axis(profile: PerturbationProfile,
+                axis: Optional[str]) -> tuple[PerturbationProfile, bool]:
+    """Return the profile to simulate when ``axis`` is requested.
+
+    And True if it is the named profile.
+    """
     if axis is None:
         return profile, True
     if axis not in AXES:
@@ -194,7 +200,10 @@ def _rate_steps(rate_hz: float) -> int:
 
 
 def _lowpass_velocity(pos: np.ndarray, rate_hz: float, kind: str) -> np.ndarray:
-    """CoM velocity from noisy positions: 2nd-order Butterworth at 6 Hz on the derivative."""
+    """Return the CoM velocity from noisy positions.
+
+    A 2nd-order Butterworth at 6 Hz on the derivative.
+    """
     from scipy import signal
 
     b, a = signal.butter(2, VELOCITY_CUTOFF_HZ / (0.5 * rate_hz))
@@ -445,8 +454,11 @@ def simulate_trial(
 
 
 def _platform_at(accel: np.ndarray, offset_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact platform displacement and velocity on one axis at ``offset_ns`` after the first
-    simulation step, for the per-step constant accelerations ``accel`` (m/s², one per step)."""
+    """Return exact platform displacement and velocity on one axis at ``offset_ns``.
+
+    ``offset_ns`` is after the first simulation step, for the per-step constant accelerations
+    ``accel`` (m/s², one per step).
+    """
     dt = SIM_DT
     v_steps = np.concatenate(([0.0], np.cumsum(accel) * dt))
     x_steps = np.concatenate(([0.0], np.cumsum(v_steps[:-1] * dt + 0.5 * accel * dt * dt)))
@@ -481,13 +493,14 @@ def simulate_session(
                                lab_origin=tuple(origin), **kwargs)
         trials.append(trial)
         period_ns = int(trial.stamps_ns[1] - trial.stamps_ns[0]) if trial.n > 1 else 10_000_000
-        trigger = int(trial.stamps_ns[-1]) + period_ns + (trial.trigger_ns - int(trial.stamps_ns[0]))
+        trigger = (int(trial.stamps_ns[-1]) + period_ns
+                   + (trial.trigger_ns - int(trial.stamps_ns[0])))
         origin = origin.copy()
         origin[:2] += trial.true_platform_position[-1]
     return trials
 
 
 def perturbed_axes(profile: PerturbationProfile) -> tuple[str, ...]:
-    """The axes a profile moves (sagittal if it moves none)."""
+    """Return the axes a profile moves (sagittal if it moves none)."""
     axes = tuple(a for a in AXES if not profile.axis(a).is_empty)
     return axes or ("sagittal",)
