@@ -51,7 +51,7 @@ def setup():
 
 
 def lps_per_second(subject, bounds, schedule, model, transcription) -> tuple[float, int]:
-    """LPs per second over one profile's paper grid (77 LPs), one process."""
+    """Return the LPs per second over one profile's paper grid (77 LPs), in one process."""
     times, norms = fsr.paper_grid(schedule=schedule)
     x0s = fsr.com_position(com_norm=norms, bounds=bounds).tolist()
     solver = FsrSolver(subject=subject, bounds=bounds, schedule=schedule, model=model,

@@ -169,8 +169,10 @@ class Target:
 
 
 def paced(target: Target, rate: float, seconds: float, measured: bool) -> None:
-    """Send samples to ``target`` at ``rate`` for ``seconds`` (no bursts after a late wake-up:
-    the schedule is kept, late samples go out at once)."""
+    """Send samples to ``target`` at ``rate`` for ``seconds``, without bursts after a late wake-up.
+
+    The schedule is kept: late samples go out at once.
+    """
     n = int(round(rate * seconds))
     next_t = time.perf_counter()
     for _ in range(n):
@@ -183,8 +185,11 @@ def paced(target: Target, rate: float, seconds: float, measured: bool) -> None:
 
 def run_rate(rate: float, duration: float, slice_s: float, executor: str, names: list[str],
              workdir: Path) -> list[Result]:
-    """Both targets up at once, idle in turn: the measured slices alternate between them, so
-    that load from elsewhere on the machine falls on both alike."""
+    """Run both targets at once, idle in turn.
+
+    The measured slices alternate between them, so that load from elsewhere on the machine falls on
+    both alike.
+    """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
@@ -233,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="runs per rate, each with fresh processes; the median ratio is "
                              "reported (1)")
     parser.add_argument("--executor", choices=("single", "events"), default="events",
-                        help="executor of the node and of the echo node (events, the node's default)")
+                        help="executor of the node and of the echo node "
+                             "(events, the node's default)")
     parser.add_argument("--targets", nargs="+", choices=("node", "echo"),
                         default=["node", "echo"])
     parser.add_argument("--slice", type=float, default=5.0,

@@ -57,7 +57,7 @@ STAMPED = {"nav_msgs/msg/Odometry", "std_msgs/msg/Header", "geometry_msgs/msg/Po
 
 
 def source_bag(tmp: Path) -> Path:
-    """The simulator's small backward trial (made in ``tmp`` if bags/ does not have it)."""
+    """Return the simulator's small backward trial (made in ``tmp`` if bags/ does not have it)."""
     path = REPO / "bags" / "small_backward"
     if path.exists():
         return path
@@ -68,7 +68,10 @@ def source_bag(tmp: Path) -> Path:
 
 
 def tile(src: Path, dst: Path, copies: int) -> int:
-    """Write ``copies`` back-to-back copies of ``src`` into the bag ``dst``; returns the CoM count."""
+    """Write ``copies`` back-to-back copies of ``src`` into the bag ``dst``.
+
+    Return the CoM count.
+    """
     with open_bag(src) as bag:
         msgs = list(bag.messages())
         topics = {t: i.msgtype for t, i in bag.topics.items()}
@@ -94,7 +97,7 @@ def tile(src: Path, dst: Path, copies: int) -> int:
 
 
 def baseline(bag: Path) -> tuple[int, float]:
-    """The plain reader: (CoM samples, seconds)."""
+    """Read with the plain reader; return (CoM samples, seconds)."""
     t = time.perf_counter()
     ts = get_typestore(Stores.ROS2_JAZZY)
     n = 0
@@ -121,7 +124,8 @@ def peak_rss_mb(bag: Path, out: Path) -> float:
     """Peak RSS of a fresh replay process, MB."""
     shutil.rmtree(out, ignore_errors=True)
     code = ("import resource, sys; from mos_monitor import replay; "
-            f"c = replay.run([{str(bag)!r}, '-o', {str(out)!r}, '-q'], stdout=open(__import__('os').devnull, 'w')); "
+            f"c = replay.run([{str(bag)!r}, '-o', {str(out)!r}, '-q'], "
+            "stdout=open(__import__('os').devnull, 'w')); "
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(c)")
     env = dict(os.environ, PYTHONPATH=str(REPO))
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
@@ -153,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bag: {args.repeat_trials} x {src.name} = {n} CoM samples "
                   f"({time.perf_counter() - t:.1f} s to write)")
         out = tmp / "out"
-        best = {"baseline": float("inf"), "replay": float("inf"), "replay --no-figure": float("inf")}
+        best = dict.fromkeys(("baseline", "replay", "replay --no-figure"), float("inf"))
         samples = 0
         baseline(bag)                                   # warm the page cache and imports
         run_replay(bag, out, ["--no-figure"])

@@ -2,14 +2,13 @@
 
 Run:  python bench/echo_node.py [--executor single|events] [--ros-args ...]
 
-Same executor and spin loop as mos_monitor (``mos_monitor.ros.executor.spin_until_stopped``), same QoS
-(sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
+Same executor and spin loop as mos_monitor (``mos_monitor.ros.executor.spin_until_stopped``), same
+QoS (sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
 topic names (``~/margin/min``; the benchmark remaps the node name and inputs so that it can run
-beside the real node). Like mos_monitor it pairs each CoM message with the platform message of
-the same stamp, whichever arrives first, and answers when it has both: one Float64,
-``pose.position.x - platform x + 0.06`` (what mos_monitor's backward margin is for a CoM at
-rest with the default bounds), so the benchmark decodes both the same way. It computes
-nothing else.
+beside the real node). Like mos_monitor it pairs each CoM message with the platform message of the
+same stamp, whichever arrives first, and answers when it has both: one Float64,
+``pose.position.x - platform x + 0.06`` (what mos_monitor's backward margin is for a CoM at rest
+with the default bounds), so the benchmark decodes both the same way. It computes nothing else.
 """
 
 from __future__ import annotations

@@ -28,19 +28,19 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 @pytest.fixture(scope="session")
 def repo() -> Path:
-    """The repository root."""
+    """Return the repository root."""
     return REPO
 
 
 @pytest.fixture(scope="session")
 def profiles_file(repo: Path) -> Path:
-    """The shipped perturbation profiles."""
+    """Return the shipped perturbation profiles."""
     return repo / "config" / "perturbations.yaml"
 
 
 @pytest.fixture(scope="session")
 def ros_context():
-    """rclpy initialised once in the test process (pytest keeps its own Ctrl-C handling)."""
+    """Initialise rclpy once in the test process (pytest keeps its own Ctrl-C handling)."""
     rclpy = pytest.importorskip("rclpy")
     from rclpy.signals import SignalHandlerOptions
     if not rclpy.ok():

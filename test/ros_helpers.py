@@ -64,8 +64,11 @@ def nest(flat: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def write_params(path: Path, flat: Mapping[str, Any], node_name: str = "mos_monitor") -> Path:
-    """A ``--params-file`` for ``node_name``. Written as JSON (valid YAML) so that every string is
-    quoted: rcl reads a bare ``y`` as a boolean."""
+    """Write a ``--params-file`` for ``node_name``.
+
+    Written as JSON (valid YAML) so that every string is quoted: rcl reads a bare ``y`` as a
+    boolean.
+    """
     path.write_text(json.dumps({node_name: {"ros__parameters": nest(flat)}}, indent=1))
     return path
 
@@ -77,8 +80,10 @@ def _params_file_values(path: str) -> tuple:
 
 
 def params_file_values(path: Path | str) -> dict[str, Any]:
-    """Every parameter value node ``mos_monitor`` gets from the params file ``path``, read by
-    rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`)."""
+    """Return every parameter value node ``mos_monitor`` gets from the params file ``path``.
+
+    Read by rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`).
+    """
     return {k: (list(v) if isinstance(v, list) else v)
             for k, v in _params_file_values(str(path))}
 
@@ -108,7 +113,7 @@ class NodeProcess:
         return cls(cmd, workdir, env)
 
     def output(self) -> str:
-        """stdout and stderr so far (rcutils logs go to stderr)."""
+        """Return stdout and stderr so far (rcutils logs go to stderr)."""
         self._out.flush()
         self._err.flush()
         return (self.stdout_path.read_text(errors="replace")
@@ -222,8 +227,11 @@ class TestRos:
 
     def wait_matched(self, publishers: Iterable[Any] = (), collectors: Iterable[Collector] = (),
                      timeout: float = 20.0) -> None:
-        """Discovery in both directions: every publisher has a subscriber and every
-        subscription a publisher; then a short settle for the remote side's matching."""
+        """Wait for discovery in both directions.
+
+        Every publisher has a subscriber and every subscription a publisher; then a short settle
+        for the remote side's matching.
+        """
         publishers, collectors = list(publishers), list(collectors)
 
         def matched() -> bool:
@@ -275,7 +283,7 @@ class Status:
 
 
 def parse_diagnostics(array: Any) -> dict[str, Status]:
-    """A DiagnosticArray → {status name: Status(level, message, {key: value})}."""
+    """Parse a DiagnosticArray into {status name: Status(level, message, {key: value})}."""
     return {s.name: Status(s.level[0] if isinstance(s.level, bytes) else int(s.level),
                            s.message, {kv.key: kv.value for kv in s.values})
             for s in array.status}

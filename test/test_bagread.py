@@ -1,5 +1,7 @@
-"""bagread: the healthy path equals rosbags' reader; salvage equals mcap's non-seeking reader;
-damage is reported with offsets; inputs are only read."""
+"""bagread: the healthy path equals rosbags' reader; salvage equals mcap's non-seeking reader.
+
+Damage is reported with offsets; inputs are only read.
+"""
 
 from __future__ import annotations
 

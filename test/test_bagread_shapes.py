@@ -1,5 +1,7 @@
-"""bagread on healthy bags in every shape rosbag2, rosbags and the mcap library write: every
-message, in log-time order, equal to what went in and to what rosbags reads; never salvaged."""
+"""bagread on healthy bags in every shape rosbag2, rosbags and the mcap library write.
+
+Every message, in log-time order, equal to what went in and to what rosbags reads; never salvaged.
+"""
 
 from __future__ import annotations
 
@@ -124,8 +126,10 @@ def test_equal_log_times_keep_file_order(writers, tmp_path):
 
 
 def test_a_copy_without_metadata_yaml_is_complete(writers, sample_messages, tmp_path):
-    """A directory holding complete MCAP files from another tool (no metadata.yaml) is read
-    whole and reported complete, with a note: nothing to salvage."""
+    """A directory of complete MCAP files from another tool (no metadata.yaml) is read whole.
+
+    It is reported complete, with a note: nothing to salvage.
+    """
     bag = tmp_path / "trial"
     bag.mkdir()
     writers.mcap(bag / "trial.mcap", sample_messages, qos=False)

@@ -39,7 +39,8 @@ def header(stamp, frame):
 
 
 def odometry(stamp, frame, child, pos, vel, rest):
-    P, Q, V = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    P, Q = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
+    V = T["geometry_msgs/msg/Vector3"]
     return T["nav_msgs/msg/Odometry"](
         header=header(stamp, frame), child_frame_id=child,
         pose=T["geometry_msgs/msg/PoseWithCovariance"](
@@ -81,7 +82,8 @@ def test_header_matches_rosbags(stamp, frame, little):
 @given(stamps, frames, st.tuples(floats, floats, floats), st.booleans())
 def test_point_stamped_matches_rosbags(stamp, frame, point, little):
     msg = T["geometry_msgs/msg/PointStamped"](
-        header=header(stamp, frame), point=T["geometry_msgs/msg/Point"](x=point[0], y=point[1], z=point[2]))
+        header=header(stamp, frame),
+        point=T["geometry_msgs/msg/Point"](x=point[0], y=point[1], z=point[2]))
     raw = ser(msg, "geometry_msgs/msg/PointStamped", little)
     stamp_ns, got_frame, got = cdr.decode_point_stamped(raw)
     assert (stamp_ns, got_frame) == (stamp[0] * 10**9 + stamp[1], frame)
@@ -89,7 +91,8 @@ def test_point_stamped_matches_rosbags(stamp, frame, point, little):
 
 
 @settings(max_examples=200, deadline=None)
-@given(stamps, frames, st.lists(st.tuples(finite32, finite32, finite32), max_size=12), st.booleans())
+@given(stamps, frames, st.lists(st.tuples(finite32, finite32, finite32), max_size=12),
+       st.booleans())
 def test_polygon_stamped_matches_rosbags(stamp, frame, points, little):
     P32 = T["geometry_msgs/msg/Point32"]
     msg = T["geometry_msgs/msg/PolygonStamped"](

@@ -1,12 +1,14 @@
-"""One command line, one verdict: the node and the replay read tricky params files and command
-lines alike (both through rcl), and nothing they configure is silently ignored.
+"""One command line, one verdict: the node and the replay read it alike (both through rcl).
 
-Each case is a ``--ros-args`` command line (with params files written for it) and the verdict
-both programs must reach on their own: accepted (with values and topics to check), or exit
-code 2 naming the parameter or the params file. The node is started in this process by the code
-behind its entry point (:func:`mos_monitor.ros.node.start`, :func:`mos_monitor.ros.node.main`) and as
-its own process (``python -m mos_monitor.ros.node``: every refused case, a few accepted ones); the
-replay by :func:`mos_monitor.replay.parse_args` with ``configuration``, and by
+They read tricky params files and command lines alike, and nothing they configure is silently
+ignored.
+
+Each case is a ``--ros-args`` command line (with params files written for it) and the verdict both
+programs must reach on their own: accepted (with values and topics to check), or exit code 2 naming
+the parameter or the params file. The node is started in this process by the code behind its entry
+point (:func:`mos_monitor.ros.node.start`, :func:`mos_monitor.ros.node.main`) and as its own
+process (``python -m mos_monitor.ros.node``: every refused case, a few accepted ones); the replay
+by :func:`mos_monitor.replay.parse_args` with ``configuration``, and by
 :func:`~mos_monitor.replay.run`.
 """
 
@@ -36,22 +38,24 @@ SHIPPED = (REPO / "config" / "mos_monitor.yaml").read_text()
 
 
 def params(body: str, section: str = "mos_monitor") -> str:
-    """A params file with one section whose ros__parameters are the YAML lines ``body``."""
+    """Return a params file with one section whose ros__parameters are the YAML lines ``body``."""
     lines = "".join(f"    {line}\n" for line in body.strip().splitlines())
     return f"{section}:\n  ros__parameters:\n{lines}"
 
 
 def shipped(section: str) -> str:
-    """The shipped configuration under another section name."""
+    """Return the shipped configuration under another section name."""
     return SHIPPED.replace("\nmos_monitor:\n", f"\n{section}:\n")
 
 
 @dataclass
 class Case:
-    """Files (name → text), the --ros-args that follow, and the expected verdict: ``error`` is
-    what the error must name (a parameter, or ``params file <path of FILE>``), None if the
-    configuration is accepted; then ``values`` and ``topics`` (name as the node writes it →
-    resolved) must come out."""
+    """Files (name → text), the --ros-args that follow, and the expected verdict.
+
+    ``error`` is what the error must name (a parameter, or ``params file <path of FILE>``), None if
+    the configuration is accepted; then ``values`` and ``topics`` (name as the node writes it →
+    resolved) must come out.
+    """
 
     args: list[str]
     files: dict[str, str] = default(default_factory=dict)
@@ -89,8 +93,9 @@ CASES = {
                                      error="subjct.mass", words="did you mean subject.mass?"),
     "typo in a -p name": Case(["-p", "subjct.mass:=80.0"], error="subjct.mass",
                               words="unknown parameter"),
-    "-p for another node": Case(["--params-file", "{shipped}", "-p", "other_node:subjct.mass:=1.0"],
-                                {"shipped": SHIPPED}, values={"subject.mass": 70.0}),
+    "-p for another node": Case(
+        ["--params-file", "{shipped}", "-p", "other_node:subjct.mass:=1.0"],
+        {"shipped": SHIPPED}, values={"subject.mass": 70.0}),
     "typo in the node key": Case(["--params-file", "{p}"],
                                  {"p": params("subject: {mass: 80.0}", "mos_monitr")},
                                  error="params file {p}", words="its sections are mos_monitr"),
@@ -116,7 +121,8 @@ CASES = {
         {"p": "lab:\n" + "".join(f"  {line}\n" for line in params("model: sh").splitlines())},
         values={"model": "sh"}),
     "namespace, wildcard section": Case(
-        ["-r", "__ns:=/lab", "--params-file", "{p}"], {"p": params("model: hof", "/*/mos_monitor")},
+        ["-r", "__ns:=/lab", "--params-file", "{p}"],
+        {"p": params("model: hof", "/*/mos_monitor")},
         values={"model": "hof"}),
     "renamed node, file for mos_monitor": Case(
         ["-r", "__node:=left_monitor", "--params-file", "{shipped}"], {"shipped": SHIPPED},
@@ -132,7 +138,8 @@ CASES = {
         ["--params-file", "{shipped}", "-r", "com:=/mocap/com", "-r", "/platform:=/stage/odom",
          "-r", "~/margin/min:=/primary_min", "-r", "com:=/ignored"], {"shipped": SHIPPED},
         topics={"com": "/mocap/com", "platform": "/stage/odom", "trial_start": "/trial_start",
-                "~/margin/min": "/primary_min", "~/margin/forward": "/mos_monitor/margin/forward"}),
+                "~/margin/min": "/primary_min",
+                "~/margin/forward": "/mos_monitor/margin/forward"}),
 }
 
 
@@ -147,8 +154,10 @@ def command_line(case: Case, tmp_path: Path) -> tuple[list[str], dict[str, str]]
 
 @dataclass
 class Verdict:
-    """What one program made of the command line: the error (field, one-line text) or the
-    values and resolved topics."""
+    """What one program made of the command line.
+
+    The error (field, one-line text) or the values and resolved topics.
+    """
 
     error: Optional[str] = None
     text: str = ""
@@ -224,8 +233,11 @@ PROCESS_CASES = [name for name, case in CASES.items() if case.error] + [
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PROCESS_CASES)
 def test_the_node_process_gives_that_verdict(name, tmp_path):
-    """``python -m mos_monitor.ros.node`` (what the console entry runs): exit 2 and the replay's
-    line for a bad configuration; "ready" and exit 0 on SIGINT for a good one."""
+    """``python -m mos_monitor.ros.node`` (what the console entry runs) gives the verdict.
+
+    Exit 2 and the replay's line for a bad configuration; "ready" and exit 0 on SIGINT for a good
+    one.
+    """
     case = CASES[name]
     args, _ = command_line(case, tmp_path)
     expected = replay_verdict(args)
@@ -245,11 +257,13 @@ def test_the_node_process_gives_that_verdict(name, tmp_path):
 
 
 def test_replay_options_outside_the_section_win(tmp_path):
-    """The replay's own -r, -p and --params-file mean what they meant: they override the
-    --ros-args sections, later files override earlier ones, -p overrides files. rcl does the
-    overriding (they are the node's own arguments); the sections mean what they mean to the
-    node, quirks included (rcl applies a node's matching file sections and the -p rules, which
-    it keeps as a /** section, in the order it first met each section)."""
+    """The replay's own -r, -p and --params-file mean what they meant.
+
+    They override the --ros-args sections, later files override earlier ones, -p overrides files.
+    rcl does the overriding (they are the node's own arguments); the sections mean what they mean
+    to the node, quirks included (rcl applies a node's matching file sections and the -p rules,
+    which it keeps as a /** section, in the order it first met each section).
+    """
     a = tmp_path / "a.yaml"
     a.write_text(params("model: sh\nsubject: {height: 1.6, mass: 60.0}"))
     b = tmp_path / "b.yaml"

@@ -1,4 +1,7 @@
-"""The diagnostics content (mos_monitor.pipeline.diagnostics): plain records from a Monitor, no ROS."""
+"""The diagnostics content (mos_monitor.pipeline.diagnostics): plain records from a Monitor.
+
+No ROS.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ def monitor(profiles_file):
 
 def feed(monitor: Monitor, n: int, *, start_ns: int = T0, dt_ns: int = 10_000_000,
          x: float = 0.02, platform: bool = True) -> int:
-    """n good samples (platform then CoM, same stamp); returns the next stamp."""
+    """Feed n good samples (platform then CoM, same stamp); return the next stamp."""
     t = start_ns
     for _ in range(n):
         if platform:

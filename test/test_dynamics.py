@@ -47,7 +47,7 @@ def accel_of(pulses, t: float) -> float:
 
 
 def pieces(pulses, t0: float, t_end: float) -> list[tuple[float, float, float]]:
-    """(a, b, ẍb) for the intervals between consecutive pulse edges in [t0, t_end]."""
+    """Return (a, b, ẍb) for the intervals between consecutive pulse edges in [t0, t_end]."""
     edges = sorted({t0, t_end} | {x for s, e, _ in pulses for x in (s, e) if t0 < x < t_end})
     return [(a, b, accel_of(pulses, 0.5 * (a + b))) for a, b in zip(edges[:-1], edges[1:])]
 
@@ -85,7 +85,9 @@ def linear_model(omega: float, gain: float, mu: float):
 
 
 def raw_torque_model(subject: Subject, mu: float, shear: bool):
-    """The pendulum moment balance about the ankle in the platform frame,
+    """Return ẍc(x, ẍb) from the pendulum moment balance about the ankle, platform frame.
+
+    The balance is
 
         m ℓ ẍc = m g xc + τ − m ℓ ẍb,
 
@@ -113,8 +115,8 @@ def raw_torque_model(subject: Subject, mu: float, shear: bool):
 
 
 def _shipped():
-    profiles = load_profiles(
-        __import__("pathlib").Path(__file__).resolve().parents[1] / "config" / "perturbations.yaml")
+    repo = __import__("pathlib").Path(__file__).resolve().parents[1]
+    profiles = load_profiles(repo / "config" / "perturbations.yaml")
     out = []
     for name, prof in profiles.items():
         for axis, sched in prof.axes.items():
@@ -126,8 +128,10 @@ CASES = _shipped() + [("gapped", GAPPED), ("overlapping", OVERLAPPING)]
 
 
 def _t0s(pulses):
-    """Before the onset, exactly at the onset, inside the first pulse, at an inner edge,
-    between/inside later pulses, and after the end."""
+    """Return t0s before the onset, at the onset, inside the first pulse, and at an inner edge.
+
+    Also between/inside later pulses, and after the end.
+    """
     starts = sorted(s for s, _, _ in pulses)
     ends = sorted(e for _, e, _ in pulses)
     first, last = starts[0], ends[-1]
@@ -141,9 +145,12 @@ def _t0s(pulses):
 @pytest.mark.parametrize("name, pulses", CASES, ids=[c[0] for c in CASES])
 @pytest.mark.parametrize("model", ["nsh", "sh"])
 def test_closed_form_trajectory_matches_the_ode(name, pulses, model):
-    """Over t0 … last pulse end + 1 s the state grows by up to e^{Ω·3 s} ≈ 10⁴, so the
-    comparison is relative to the size of the state: |Δx| ≤ 2e-9·(1 + |x|) (the integrator's
-    local tolerance is 1e-10; the slack is for error growth along the unstable mode)."""
+    """The closed-form trajectory matches the ODE, relative to the size of the state.
+
+    Over t0 … last pulse end + 1 s the state grows by up to e^{Ω·3 s} ≈ 10⁴, so the comparison is
+    relative: |Δx| ≤ 2e-9·(1 + |x|) (the integrator's local tolerance is 1e-10; the slack is for
+    error growth along the unstable mode).
+    """
     c = PendulumConstants.for_model(model, BIG_FEET)
     sched = pulses_from_pairs(pulses)
     end = max(e for _, e, _ in pulses)
@@ -163,8 +170,11 @@ def test_closed_form_trajectory_matches_the_ode(name, pulses, model):
 
 
 def test_closed_form_is_sensitive_to_the_perturbation():
-    """Guard against a vacuous comparison: the perturbation term of Eq. 6 moves the CoM by
-    centimetres within the pulses, far more than the tolerance above."""
+    """Guard against a vacuous comparison.
+
+    The perturbation term of Eq. 6 moves the CoM by centimetres within the pulses, far more than
+    the tolerance above.
+    """
     c = PendulumConstants.for_model("nsh", ADULT)
     t = np.linspace(0.0, 2.0, 41)
     with_p, _ = com_trajectory(t, 0.05, 0.2, 0.0, MU_MAX, pulses_from_pairs(GAPPED), c.omega, 1)
@@ -173,8 +183,11 @@ def test_closed_form_is_sensitive_to_the_perturbation():
 
 
 def test_closed_form_sh_matches_the_raw_torque_dynamics():
-    """Eq. 16 with the corrected Eq. 17 is the raw balance: the closed form with ω1, c2² follows
-    the raw-torque simulation to integrator accuracy, for the big-feet subject."""
+    """Eq. 16 with the corrected Eq. 17 is the raw balance.
+
+    The closed form with ω1, c2² follows the raw-torque simulation to integrator accuracy, for the
+    big-feet subject.
+    """
     c = PendulumConstants.for_model("sh", BIG_FEET)
     raw = raw_torque_model(BIG_FEET, MU_MAX, shear=True)
     for t0, x0, v0 in [(0.0, 0.05, 0.3), (0.65, 0.1, -0.2), (1.3, -0.02, 0.1)]:
@@ -187,8 +200,11 @@ def test_closed_form_sh_matches_the_raw_torque_dynamics():
 
 
 def garbled_constants(subject: Subject) -> PendulumConstants:
-    """The printed Eq. 17 read literally: √ω1 = g/(ℓ+h) and √c2 = 1 + m_f h/(2m(ℓ+h)), i.e.
-    ω1 = (g/(ℓ+h))² and c2 = (1 + …)², used in Eq. 16 as Ω = ω1, K = c2²."""
+    """Return the printed Eq. 17 read literally.
+
+    √ω1 = g/(ℓ+h) and √c2 = 1 + m_f h/(2m(ℓ+h)), i.e. ω1 = (g/(ℓ+h))² and c2 = (1 + …)², used in
+    Eq. 16 as Ω = ω1, K = c2².
+    """
     ell_h = subject.ell + subject.ankle_height
     omega1 = (G / ell_h) ** 2
     c2 = (1.0 + subject.feet_mass * subject.ankle_height / (2.0 * subject.body_mass * ell_h)) ** 2
@@ -214,7 +230,10 @@ def test_printed_eq17_trajectory_does_not_match_the_raw_dynamics():
 
 
 def threshold_velocity(constants: PendulumConstants, pulses, t0: float, x0: float) -> float:
-    """The model's largest reversible velocity at t0: γ = μ'+(t0), v* = Ω(μmax + Δ(t0) − x0)."""
+    """Return the model's largest reversible velocity at t0.
+
+    γ = μ'+(t0), v* = Ω(μmax + Δ(t0) − x0).
+    """
     delta = pulses_from_pairs(pulses).compile(constants.omega, constants.gain).delta_at(t0)
     return constants.omega * (MU_MAX + delta - x0)
 
@@ -266,8 +285,11 @@ def test_capture_threshold_of_the_shipped_large_backward_profile():
 
 
 def test_nsh_threshold_is_wrong_for_the_shear_dynamics():
-    """The shear terms matter for this subject: NSh's threshold, 0.5 % under, still falls in the
-    raw shear dynamics (ω1 < ω lowers the reversible velocity by ≈ 11 %)."""
+    """The shear terms matter for this subject.
+
+    NSh's threshold, 0.5 % under, still falls in the raw shear dynamics (ω1 < ω lowers the
+    reversible velocity by ≈ 11 %).
+    """
     nsh = PendulumConstants.for_model("nsh", BIG_FEET)
     sh_dynamics = raw_torque_model(BIG_FEET, MU_MAX, shear=True)
     for t0 in T0S:
@@ -276,10 +298,12 @@ def test_nsh_threshold_is_wrong_for_the_shear_dynamics():
 
 
 def test_printed_eq17_threshold_is_wrong_for_the_raw_dynamics():
-    """Read literally, the printed Eq. 17 gives Ω ≈ 46 1/s and thresholds of metres per second:
-    every 'reversible' velocity 0.5 % under it falls. With only c2 garbled (correct ω1, K =
-    (1 + …)⁴ instead of 1 + …) the threshold is still 0.8–7 % off for this subject, so at every
-    t0 one of the two runs ends the wrong way."""
+    """Read literally, the printed Eq. 17 gives Ω ≈ 46 1/s and thresholds of metres per second.
+
+    Every 'reversible' velocity 0.5 % under it falls. With only c2 garbled (correct ω1, K = (1 +
+    …)⁴ instead of 1 + …) the threshold is still 0.8–7 % off for this subject, so at every t0 one
+    of the two runs ends the wrong way.
+    """
     sh_dynamics = raw_torque_model(BIG_FEET, MU_MAX, shear=True)
     bad = garbled_constants(BIG_FEET)
     assert bad.omega > 40.0
@@ -298,8 +322,10 @@ def test_printed_eq17_threshold_is_wrong_for_the_raw_dynamics():
 
 
 def test_constants_used_by_the_capture_test_are_distinct():
-    """The Sh and NSh thresholds of the capture test are far enough apart (> 2 × 0.5 %) that a
-    swapped constant would be caught."""
+    """The Sh and NSh thresholds of the capture test are far enough apart (> 2 × 0.5 %).
+
+    So a swapped constant would be caught.
+    """
     c = all_constants(BIG_FEET)
     for t0 in T0S:
         a = threshold_velocity(c["nsh"], GAPPED, t0, 0.05)

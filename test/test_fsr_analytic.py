@@ -121,8 +121,10 @@ def test_width_of_the_fsr_is_omega_times_the_bos(subject, bos, schedule, t, x):
 @given(st.floats(1.4, 2.0), st.floats(40.0, 120.0), bounds, schedules(), st.floats(-1.0, 4.0),
        st.floats(-0.5, 0.5))
 def test_no_perturbation_every_model_is_hof(height, mass, bos, schedule, t, x):
-    """Without platform motion NSh is Hof; Sh is Hof too when h = 0 and m_f = 0 (docs/model.md);
-    and Hof ignores any schedule (static BoS)."""
+    """Without platform motion NSh is Hof; Sh is Hof too when h = 0 and m_f = 0.
+
+    See docs/model.md; and Hof ignores any schedule (static BoS).
+    """
     subject = Subject.from_measurements(height, mass)
     flat = Subject.from_measurements(height, mass, ankle_height=0.0, feet_mass=0.0)
     still = AxisSchedule()

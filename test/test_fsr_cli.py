@@ -1,5 +1,8 @@
-"""The ``fsr`` command: its outputs and CSV columns exactly as issue 9 names them, exit codes,
-configuration through the node's params file, atomic outputs, --jobs and the progress bar."""
+"""The ``fsr`` command: its outputs and CSV columns exactly as issue 9 names them.
+
+Also exit codes, configuration through the node's params file, atomic outputs, --jobs and the
+progress bar.
+"""
 
 from __future__ import annotations
 

@@ -101,9 +101,11 @@ def _eq2_rhs(sub: Subject, tau: float, a: float, x: float) -> float:
 
 @pytest.mark.parametrize("model", ("nsh", "sh"))
 def test_optimal_trajectory_is_feasible_and_integrates_exactly(schedules, model):
-    """The trajectory obeys Eq. 2 (integrated here with an independent ODE solver between the
-    nodes), the CoP of Eq. 3 / Eq. 15 (recomputed here) stays in the BoS, and the CoM ends at
-    rest inside it."""
+    """The trajectory obeys Eq. 2, its CoP stays in the BoS, and the CoM ends at rest inside it.
+
+    Eq. 2 is integrated here with an independent ODE solver between the nodes; the CoP of Eq. 3 /
+    Eq. 15 is recomputed here.
+    """
     from scipy.integrate import solve_ivp
 
     sched = schedules["fsr_three_pulse"]
@@ -140,8 +142,10 @@ def test_optimal_trajectory_is_feasible_and_integrates_exactly(schedules, model)
 
 
 def test_finite_horizon_bias_decays_like_exp_minus_two_omega_tail(schedules):
-    """The optimum of a finite horizon is below the infinite-horizon edge, by ∝ e^{−2Ω·tail}
-    (docs/fsr.md): the stable mode must be matched at the end, itself decayed by e^{−Ω·tail}."""
+    """The optimum of a finite horizon is below the infinite-horizon edge, by ∝ e^{−2Ω·tail}.
+
+    See docs/fsr.md: the stable mode must be matched at the end, itself decayed by e^{−Ω·tail}.
+    """
     sched = schedules["sim_ii"]
     omega = fsr.velocity_scale(subject=SUBJECT)
     x0 = float(fsr.com_position(com_norm=1.5, bounds=BOS))

@@ -85,8 +85,11 @@ def test_rows_are_100_times_per_setting(config):
 
 
 def test_statement_1_about_4_mm_at_com_half_without_acceleration(config, summary):
-    """Paper: 'With no BoS accelerations ... FSR error was minimal across the horizon (approx.
-    4 mm at x_c = 0.5)'. Ours: 3.69 mm, constant; exactly (1 − ω1/ω)·0.5·ℓ_BoS."""
+    """Paper: 'With no BoS accelerations ... FSR error was minimal across the horizon'.
+
+    In full: 'With no BoS accelerations ... FSR error was minimal across the horizon (approx. 4 mm
+    at x_c = 0.5)'. Ours: 3.69 mm, constant; exactly (1 − ω1/ω)·0.5·ℓ_BoS.
+    """
     subject, bos = config
     s = summary[("pulse_duration", 0.0)]
     assert s.spread == pytest.approx(0.0, abs=1e-12)
@@ -99,8 +102,11 @@ def test_statement_1_about_4_mm_at_com_half_without_acceleration(config, summary
 @pytest.mark.parametrize("sweep", ["pulse_duration", "magnitude"])
 def test_statement_2_longer_or_larger_pulses_reduce_the_error_and_widen_its_spread(
         summary, sweep):
-    """Paper: 'Increasing pulse duration or acceleration magnitude had the surprising effect of
-    monotonically reducing FSR error; however, variability across the horizon increased.'"""
+    """Paper: 'Increasing pulse duration or acceleration magnitude ... reducing FSR error'.
+
+    In full: 'Increasing pulse duration or acceleration magnitude had the surprising effect of
+    monotonically reducing FSR error; however, variability across the horizon increased.'
+    """
     settings = _sweep(summary, sweep)
     medians = [s.median for s in settings]
     spreads = [s.spread for s in settings]
@@ -111,8 +117,11 @@ def test_statement_2_longer_or_larger_pulses_reduce_the_error_and_widen_its_spre
 
 
 def test_statement_3_interpulse_delay_changes_little(summary):
-    """Paper: 'Altering the interpulse delay had minimal effect.' Ours: its medians move by
-    0.22 mm, less than half of what any other factor moves them (0.87, 1.07, 11.1 mm)."""
+    """Paper: 'Altering the interpulse delay had minimal effect' (statement 3).
+
+    Ours: its medians move by 0.22 mm, less than half of what any other factor moves them (0.87,
+    1.07, 11.1 mm).
+    """
     delay = _median_range(summary, "interpulse_delay")
     others = [_median_range(summary, n) for n in ("pulse_duration", "magnitude",
                                                   "com_position")]
@@ -121,8 +130,11 @@ def test_statement_3_interpulse_delay_changes_little(summary):
 
 
 def test_statement_4_com_position_matters_most_and_grows_away_from_the_toe(summary):
-    """Paper: 'The CoM position had the largest influence on FSR error; the further the CoM
-    was from the maximal (anterior) boundary, the larger the discrepancy.'"""
+    """Paper: 'The CoM position had the largest influence on FSR error'.
+
+    In full: 'The CoM position had the largest influence on FSR error; the further the CoM was from
+    the maximal (anterior) boundary, the larger the discrepancy.'
+    """
     settings = _sweep(summary, "com_position")
     medians = [s.median for s in settings]
     assert all(b > a for a, b in zip(medians, medians[1:])), medians

@@ -1,5 +1,8 @@
-"""The shipped Foxglove and PlotJuggler layouts parse and reference only what the node publishes
-(topics and message fields), with the frontal axis and compare_models enabled."""
+"""The shipped Foxglove and PlotJuggler layouts reference only what the node publishes.
+
+They parse, and reference only its topics and message fields, with the frontal axis and
+compare_models enabled.
+"""
 
 from __future__ import annotations
 

@@ -39,9 +39,11 @@ def two_axis_profile() -> PerturbationProfile:
 
 
 def test_hand_worked_margin(adult):
-    """Small backward (−1/+1 m/s², 0.3 s, onset 2.0 s) at the acceleration end t = 2.3 s,
-    NSh: the deceleration pulse still lies ahead, Δ = (1/ω²)(1 − e^{−0.3ω}); CoM 5 cm ahead of
-    the ankle moving forward at 0.3 m/s relative to the platform."""
+    """Small backward (−1/+1 m/s², 0.3 s, onset 2.0 s) at the acceleration end t = 2.3 s, NSh.
+
+    The deceleration pulse still lies ahead, Δ = (1/ω²)(1 − e^{−0.3ω}); CoM 5 cm ahead of the ankle
+    moving forward at 0.3 m/s relative to the platform.
+    """
     nsh = PendulumConstants.for_model("nsh", adult)
     w = nsh.omega
     sched = pulses_from_pairs([(2.0, 2.3, -1.0), (2.3, 2.6, 1.0)])
@@ -116,9 +118,11 @@ def test_hof_is_the_static_case_of_all_models_after_the_perturbation(adult, two_
 
 
 def test_shear_model_tends_to_nsh_as_the_feet_vanish(two_axis_profile):
-    """Sh − NSh is first order in (h, m_f) scaled together: ω1 and c2² differ from ω and 1 by
-    O(h) and O(m_f·h). The largest margin difference over a perturbed trial falls ~10× per 10×
-    smaller feet and is exactly 0 at h = m_f = 0."""
+    """Sh − NSh is first order in (h, m_f) scaled together.
+
+    ω1 and c2² differ from ω and 1 by O(h) and O(m_f·h). The largest margin difference over a
+    perturbed trial falls ~10× per 10× smaller feet and is exactly 0 at h = m_f = 0.
+    """
     rng = np.random.default_rng(13)
     t = np.concatenate([rng.uniform(1.5, 3.0, 2000), [1.8, 2.0, 2.1, 2.3, 2.4, 2.6]])
     x, v = rng.uniform(-0.1, 0.2, t.size), rng.uniform(-0.6, 0.6, t.size)
@@ -227,9 +231,11 @@ def test_evaluator_axis_order_and_rebuilds(adult, two_axis_profile):
 
 
 def test_backward_translation_moves_the_toe_boundary_forward_at_peak_velocity(adult, repo):
-    """Table 4 logic: in a backward translation (p1 < 0) the forward margin at the end of the
-    acceleration pulse (peak platform velocity) is larger for NSh/Sh than for Hof, because the
-    coming deceleration will push the CoM back."""
+    """Table 4 logic: in a backward translation (p1 < 0) the forward margin at peak velocity grows.
+
+    At the end of the acceleration pulse (peak platform velocity) it is larger for NSh/Sh than for
+    Hof, because the coming deceleration will push the CoM back.
+    """
     from mos_monitor.model import load_profiles
     profile = load_profiles(repo / "config" / "perturbations.yaml")["small_backward"]
     ev = MarginEvaluator(adult, {"sagittal": SAGITTAL}, profile)

@@ -17,7 +17,7 @@ MS = 1_000_000
 
 
 def make(**overrides) -> Monitor:
-    """A Monitor whose emitted samples collect in its ``out`` list."""
+    """Return a Monitor whose emitted samples collect in its ``out`` list."""
     out: list = []
     m = Monitor(build_settings(overrides), out.append)
     m.out = out
@@ -322,8 +322,10 @@ def test_any_single_nonfinite_component_is_caught(bad, where):
 
 
 def test_a_restarted_source_resets_once_the_new_time_line_is_confirmed():
-    """A bag looped without /clock: both streams jump back by the bag's length while the
-    receive clock goes on."""
+    """A bag looped without /clock: both streams jump back by the bag's length.
+
+    Meanwhile the receive clock goes on.
+    """
     m = make()
 
     def sample(t_ns, recv_ns):
@@ -503,7 +505,7 @@ def test_a_trigger_far_from_the_input_stamps_is_refused():
     ((1e6, 0, 1), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),      # a flipped bit
     ((0, 0, 1e262), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),
     ((0, 0, 1), (0, 40.0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),
-    ((3.5, 0, 1), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),      # 3.5 m off the platform
+    ((3.5, 0, 1), (0, 0, 0), (0, 0, 0), (0, 0, 0), "com_implausible"),  # 3.5 m off the platform
     ((0, 0, 1), (0, 0, 0), (0, -500.0, 0), (0, 0, 0), "platform_implausible"),
     ((0, 0, 1), (0, 0, 0), (0, 0, 0), (9.0, 0, 0), "platform_implausible"),
 ])

@@ -1,6 +1,8 @@
-"""use_sim_time over DDS: the node follows /clock, a backwards jump (a looped bag) resets the
-monitor, and after the reset a missing platform stream is reported, then samples of the new
-time line are computed instead of being rejected as going backwards."""
+"""use_sim_time over DDS: the node follows /clock; a backwards jump resets the monitor.
+
+A backwards jump is a looped bag. After the reset a missing platform stream is reported, then
+samples of the new time line are computed instead of being rejected as going backwards.
+"""
 
 from __future__ import annotations
 

@@ -122,8 +122,11 @@ class Rig:
         return self.stamp
 
     def warm_up(self) -> None:
-        """Static samples until every output topic has delivered (best-effort inputs: the very
-        first ones may be lost while the node's side of discovery completes)."""
+        """Publish static samples until every output topic has delivered.
+
+        Best-effort inputs: the very first ones may be lost while the node's side of discovery
+        completes.
+        """
         deadline = time.monotonic() + 20
         while not all(len(c) >= 2 for c in self.out.values()):
             assert time.monotonic() < deadline, "no output during warm-up"
@@ -173,7 +176,7 @@ def rig(ros_context, tmp_path_factory):
 
 
 def expected_trial(params: dict, times: np.ndarray) -> dict:
-    """The model core's margins (vectorized path) for the CoM at rest at OFFSET."""
+    """Return the model core's margins (vectorized path) for the CoM at rest at OFFSET."""
     settings = build_settings(params)
     profile = settings.profiles["test_pulse"]
     constants = all_constants(settings.subject)
@@ -299,7 +302,8 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(rig):
     plat = PLATFORM_ORIGIN
     com = tuple(p + o for p, o in zip(plat, OFFSET))
     bad = {
-        "com_nonfinite": lambda: rig.send(last + DT, (math.nan, 0.0, 0.9), plat_pos=plat, **at_rest),
+        "com_nonfinite": lambda: rig.send(last + DT, (math.nan, 0.0, 0.9), plat_pos=plat,
+                                          **at_rest),
         "com_stamp_backwards": lambda: rig.send(last - 3 * DT, com, plat_pos=plat, **at_rest),
         "com_stamp_duplicate": lambda: rig.com.publish(odometry(last, com)),
         "com_frame": lambda: rig.send(last + 2 * DT, com, plat_pos=plat, frame="mocap", **at_rest),

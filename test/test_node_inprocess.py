@@ -1,5 +1,7 @@
-"""The node's callbacks in this process: parameters and descriptors, start-up errors, run-time
-changes, every kind of bad input (counted, reported, nothing published), the clock-jump reset.
+"""The node's callbacks in this process.
+
+Parameters and descriptors, start-up errors, run-time changes, every kind of bad input (counted,
+reported, nothing published), the clock-jump reset.
 
 The same behaviours are exercised over DDS against the node in its own process in
 test_node_e2e.py; here they are fast and exhaustive.
@@ -36,18 +38,20 @@ DT = 10_000_000
 
 
 def odometry(*args, **kwargs) -> bytes:
-    """What the node's raw Odometry subscriptions receive."""
+    """Return what the node's raw Odometry subscriptions receive."""
     return serialize_message(odometry_msg(*args, **kwargs))
 
 
 def header(*args, **kwargs) -> bytes:
-    """What the node's raw trial_start subscription receives."""
+    """Return what the node's raw trial_start subscription receives."""
     return serialize_message(trigger(*args, **kwargs))
 
 
 class Spy:
-    """Replaces ``publish`` of every publisher of the node's own topics; records messages
-    (serialized ones, as the node publishes its outputs, are deserialized)."""
+    """A stand-in for ``publish`` of every publisher of the node's own topics.
+
+    It records messages (serialized ones, as the node publishes its outputs, are deserialized).
+    """
 
     def __init__(self, node: MonitorNode) -> None:
         self.sent: dict[str, list] = {}

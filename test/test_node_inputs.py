@@ -1,7 +1,9 @@
-"""What is wrong with the node's inputs shows, over DDS, in its own process: one-shot triggers
-all arrive (reliable), a best-effort trigger publisher and a publisher of the wrong type are
-named, a wild platform stamp does not stop the margins, and every rejected input is on the
-console (first occurrence, then throttled with counts)."""
+"""What is wrong with the node's inputs shows, over DDS, in its own process.
+
+One-shot triggers all arrive (reliable), a best-effort trigger publisher and a publisher of the
+wrong type are named, a wild platform stamp does not stop the margins, and every rejected input is
+on the console (first occurrence, then throttled with counts).
+"""
 
 from __future__ import annotations
 
@@ -58,8 +60,11 @@ def last_inputs(ros: TestRos, diag, predicate, what: str):
 
 
 def test_one_shot_triggers_from_reliable_publishers_all_arrive(live):
-    """As ``ros2 topic pub --once -w 1`` sends them: a new publisher, wait for the match,
-    publish once, go. A best-effort subscription lost 10-35 % of these."""
+    """One-shot triggers as ``ros2 topic pub --once -w 1`` sends them all arrive.
+
+    A new publisher, wait for the match, publish once, go. A best-effort subscription lost 10-35 %
+    of these.
+    """
     proc, ros = live
     diag = ros.collect(DiagnosticArray, "/diagnostics")
     ros.wait_matched(collectors=[diag])

@@ -1,6 +1,8 @@
-"""The node process: Ctrl-C and SIGTERM stop it within a second with exit code 0 and no
-traceback, on both executors; an invalid configuration ends it with exit code 2 and one line
-naming the parameter."""
+"""The node process: Ctrl-C and SIGTERM stop it within a second with exit code 0.
+
+No traceback, on both executors; an invalid configuration ends it with exit code 2 and one line
+naming the parameter.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
-"""Time alignment: every CoM sample gets the platform state at its own stamp, whatever the
-arrival order of the two streams, their rates, jitter or offsets."""
+"""Time alignment: every CoM sample gets the platform state at its own stamp.
+
+Whatever the arrival order of the two streams, their rates, jitter or offsets.
+"""
 
 from __future__ import annotations
 
@@ -29,11 +31,11 @@ def make(**overrides) -> Monitor:
 
 
 def platform_state(t_s):
-    """A platform moving with a non-linear law (so that interpolation is visible): x, v."""
+    """Return a platform moving with a non-linear law (so that interpolation is visible): x, v."""
     return 0.3 * math.sin(2.0 * t_s) + 0.05 * t_s, 0.6 * math.cos(2.0 * t_s) + 0.05
 
 
-# -- PlatformTrack ---------------------------------------------------------------------------------
+# -- PlatformTrack --------------------------------------------------------------------------------
 
 def test_track_exact_interpolated_extrapolated_stale_missing():
     track = PlatformTrack(timeout_ns=50 * MS)
@@ -60,7 +62,7 @@ def test_track_keeps_a_bounded_history():
     assert track.state_at(BASE + 999 * MS)[0][0] == pytest.approx(0.999)
 
 
-# -- StampGuard ------------------------------------------------------------------------------------
+# -- StampGuard -----------------------------------------------------------------------------------
 
 def test_guard_accepts_jitter_and_late_bursts_but_not_wild_stamps():
     g = StampGuard()
@@ -86,7 +88,7 @@ def test_guard_needs_a_consistent_stretch_for_a_new_time_line():
     assert verdicts[21:] == [Verdict.OK] * 4
 
 
-# -- the Monitor: waiting for the platform partner -------------------------------------------------
+# -- the Monitor: waiting for the platform partner ------------------------------------------------
 
 def test_a_com_sample_that_arrives_first_waits_for_its_platform_sample():
     m = make()
@@ -198,12 +200,15 @@ def test_the_debounce_follows_the_output_order_across_a_trigger():
     assert m.out[-1].step_predicted is False        # the new trial's flag starts down
 
 
-# -- real streams ----------------------------------------------------------------------------------
+# -- real streams ---------------------------------------------------------------------------------
 
 def run_streams(com_stamps, platform_stamps, *, com_delay_ns, platform_delay_ns, seed,
                 wait=0.05, offset_ns=0):
-    """Feed both streams in receive-time order; the platform follows platform_state with its
-    stamps shifted by ``offset_ns`` (a constant clock offset of its driver)."""
+    """Feed both streams in receive-time order.
+
+    The platform follows platform_state with its stamps shifted by ``offset_ns`` (a constant clock
+    offset of its driver).
+    """
     rng = random.Random(seed)
     events = []
     for t in platform_stamps:
@@ -282,7 +287,8 @@ def test_a_platform_slower_than_the_mocap_is_interpolated_after_waiting():
 def test_a_clock_offset_beyond_the_timeout_is_a_counted_explained_fault():
     com = [BASE + k * 10 * MS for k in range(100)]
     platform = [t + 2000 * MS for t in com]      # the platform driver's clock is 2 s ahead
-    m = run_streams(com, platform, com_delay_ns=0, platform_delay_ns=0, seed=1, offset_ns=2000 * MS)
+    m = run_streams(com, platform, com_delay_ns=0, platform_delay_ns=0, seed=1,
+                    offset_ns=2000 * MS)
     assert m.out == []
     assert m.faults["platform_stale"].count == 100
     assert "later" in m.faults["platform_stale"].last_detail

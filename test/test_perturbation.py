@@ -45,7 +45,7 @@ def delta_by_quadrature(pulses, t, omega, gain):
 
 
 def test_single_pulse_hand_worked_values():
-    """p = 2 m/s² on [1, 2), Ω = 3, K = 1: Δ = (2/9)(ψ(t,1) − ψ(t,2))."""
+    """With p = 2 m/s² on [1, 2), Ω = 3, K = 1: Δ = (2/9)(ψ(t,1) − ψ(t,2))."""
     c = pulses_from_pairs([(1.0, 2.0, 2.0)]).compile(OMEGA, K)
     assert c.delta_at(0.0) == pytest.approx(2 / 9 * (math.exp(-3) - math.exp(-6)), rel=1e-14)
     assert c.delta_at(1.0) == pytest.approx(2 / 9 * (1 - math.exp(-3)), rel=1e-14)
@@ -58,8 +58,10 @@ def test_single_pulse_hand_worked_values():
 
 
 def test_table3_back_to_back_pulses_at_onset():
-    """Condition ii (−1 then +1 m/s², 0.3 s each, D0 = Af): at onset
-    Δ(0) = (1/Ω²)(−1)(1 − e^{−0.3Ω})² — the two pulses' terms share the factor."""
+    """Condition ii (−1 then +1 m/s², 0.3 s each, D0 = Af) at onset.
+
+    Δ(0) = (1/Ω²)(−1)(1 − e^{−0.3Ω})²: the two pulses' terms share the factor.
+    """
     c = pulses_from_pairs([(0.0, 0.3, -1.0), (0.3, 0.6, 1.0)]).compile(OMEGA, K)
     expected = -(1 - math.exp(-0.9)) ** 2 / 9
     assert c.delta_at(0.0) == pytest.approx(expected, rel=1e-13)
@@ -137,8 +139,11 @@ def test_zero_gain_empty_and_zero_length_give_no_shift():
 
 
 def _square_as_waveform(pulses):
-    """Non-overlapping pulses as a waveform: two samples at every jump time (old level, new
-    level), e.g. [(S, E, p)] → times (S, S, E, E), accels (0, p, p, 0)."""
+    """Return non-overlapping pulses as a waveform.
+
+    Two samples at every jump time (old level, new level), e.g. [(S, E, p)] → times (S, S, E, E),
+    accels (0, p, p, 0).
+    """
     pulses = sorted(pulses)
     pts = []
     for i, (s, e, a) in enumerate(pulses):
@@ -179,8 +184,10 @@ def test_square_pulse_as_waveform_with_duplicated_times(pulses, omega, gain):
 
 
 def test_triangle_waveform_matches_quadrature_exactly():
-    """Linear interpolation is integrated exactly, so quadrature of the interpolant agrees to
-    round-off, including at sample times and inside segments."""
+    """Linear interpolation is integrated exactly, so quadrature of the interpolant agrees.
+
+    It agrees to round-off, including at sample times and inside segments.
+    """
     times = (0.5, 0.7, 0.7, 1.0, 1.3)
     accels = (0.0, 2.0, -1.0, 1.5, 0.0)
     sched = AxisSchedule(waveform=SampledWaveform.checked(times, accels))
@@ -231,8 +238,10 @@ def sinusoid_delta(t, amplitude, freq, s0, omega, gain):
 
 
 def test_sinusoid_analytic_formula_against_quadrature():
-    """The formula above is itself checked against quadrature, so the waveform test below
-    compares with a correct reference."""
+    """The formula above is itself checked against quadrature.
+
+    So the waveform test below compares with a correct reference.
+    """
     A, f, s0, omega, gain = 1.5, 1.0, 2.0, 2.92, 1.0008
     for t in [0.0, 1.9, 2.0, 2.1, 2.5, 2.77, 2.999]:
         lo = max(t, s0)
@@ -243,8 +252,11 @@ def test_sinusoid_analytic_formula_against_quadrature():
 
 
 def test_sampled_sinusoid_converges_quadratically():
-    """Piecewise-linear sampling of a smooth a(s) has an O(h²) interpolation error, and Δ is an
-    exponentially weighted integral of it, so the error in Δ shrinks ≈ 4× per halving of h."""
+    """Piecewise-linear sampling of a smooth a(s) converges quadratically.
+
+    It has an O(h²) interpolation error, and Δ is an exponentially weighted integral of it, so the
+    error in Δ shrinks ≈ 4× per halving of h.
+    """
     A, f, s0, omega, gain = 1.5, 1.0, 2.0, 2.92, 1.0
     t = np.linspace(1.0, 3.1, 997)  # not aligned with the samples
     errors = []

@@ -107,7 +107,8 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
     start = log[0][1]
     trigger_ns = next(ns for topic, ns, _ in log if topic == "/trial_start")
     offset = (trigger_ns - start) * 1e-9 + 0.5          # start half a second after the trigger
-    played = [(ns, raw) for topic, ns, raw in log if topic == "/com" and ns >= start + offset * 1e9]
+    played = [(ns, raw) for topic, ns, raw in log
+              if topic == "/com" and ns >= start + offset * 1e9]
     expected = [cdr.decode_odometry(raw)[0] for _, raw in played]      # the header stamps
     log_times = [ns for ns, _ in played]
     ros = TestRos("play_clock_test")
@@ -185,8 +186,10 @@ def test_play_exits_3_on_a_bag_replay_reports_damaged(tmp_path, damage):
 
 
 def test_play_shortens_a_gap_in_the_bag_and_says_so(tmp_path):
-    """A recorder paused for ten minutes between two trials: played as --max-gap seconds
-    (default 5), with a warning, instead of half a minute of silence at --rate 20."""
+    """A recorder paused for ten minutes between two trials: played as --max-gap seconds.
+
+    --max-gap defaults to 5: with a warning, instead of half a minute of silence at --rate 20.
+    """
     from mos_monitor.io import cdr
     from test_replay_bags import T0, write_trial_bag
     later = T0 + 600 * 10**9

@@ -59,8 +59,10 @@ def test_table3_rows_with_the_d0_correction(shipped, name):
 
 
 def test_experimental_directions_and_magnitudes(shipped):
-    """Forward translations accelerate forward first (p1 > 0), backward ones backward; the
-    large ones are the larger magnitudes (Maki et al. 1996)."""
+    """Forward translations accelerate forward first (p1 > 0), backward ones backward.
+
+    The large ones are the larger magnitudes (Maki et al. 1996).
+    """
     p1 = {n: shipped[n].axis("sagittal").pulses[0].accel for n in TABLE3}
     assert p1["small_forward"] > 0 and p1["large_forward"] > p1["small_forward"]
     assert p1["small_backward"] < 0 and p1["large_backward"] < p1["small_backward"]

@@ -69,7 +69,10 @@ def edges_of(schedule: AxisSchedule) -> np.ndarray:
 
 
 def shift_bound(schedule: AxisSchedule, omega: float, gain: float) -> float:
-    """An upper bound of |Δ|: (K/Ω) ∫ e^{−Ω(s−t)} |ẍb| ds ≤ (K/Ω²)·Σ|p| (+ waveform peak)."""
+    """Return an upper bound of |Δ|.
+
+    (K/Ω) ∫ e^{−Ω(s−t)} |ẍb| ds ≤ (K/Ω²)·Σ|p| (+ waveform peak).
+    """
     total = sum(abs(p.accel) for p in schedule.pulses)
     if schedule.waveform is not None:
         total += max(abs(a) for a in schedule.waveform.accels)
@@ -130,8 +133,10 @@ def test_waveform_delta_is_linear_and_adds_to_pulses(subject, wave, pulses, fact
 @given(st.floats(1.4, 2.0), st.floats(40.0, 120.0), st.floats(-10.0, 10.0),
        st.floats(-0.3, 0.4), st.floats(-1.5, 1.5), pulse_lists(), st.floats(0.0, 50.0))
 def test_hof_reduction(height, mass, t, x, v, pulses, after):
-    """No perturbation: NSh is Hof bit for bit, and so is Sh when h = m_f = 0. After the last
-    pulse the perturbed NSh is Hof bit for bit as well."""
+    """No perturbation: NSh is Hof bit for bit, and so is Sh when h = m_f = 0.
+
+    After the last pulse the perturbed NSh is Hof bit for bit as well.
+    """
     bounds = {"sagittal": Bounds(0.20, -0.07)}
     subject = Subject.from_measurements(height, mass)
     flat = Subject.from_measurements(height, mass, ankle_height=0.0, feet_mass=0.0)
@@ -194,8 +199,10 @@ def test_delta_before_onset_decays_exponentially(subject, model, pulses, d_far, 
 @PROPERTY
 @given(subjects, models_constants, pulse_lists(), st.one_of(st.none(), waveforms()))
 def test_delta_is_continuous_at_every_edge(subject, model, pulses, wave):
-    """Δ is an integral of a bounded function, so it is Lipschitz with
-    |dΔ/dt| = |ΩΔ − (K/Ω)ẍb| ≤ 2·(K/Ω)·Σ|p| = 2Ω·bound; it has no jump at pulse edges."""
+    """Δ is an integral of a bounded function, so it has no jump at pulse edges.
+
+    It is Lipschitz with |dΔ/dt| = |ΩΔ − (K/Ω)ẍb| ≤ 2·(K/Ω)·Σ|p| = 2Ω·bound.
+    """
     c = all_constants(subject)[model]
     sched = schedule_of(pulses, wave)
     comp = sched.compile(c.omega, c.gain)

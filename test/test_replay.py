@@ -1,5 +1,8 @@
-"""replay: outputs, bit-identical numbers (vs Monitor fed from the bag, vs the node's callbacks),
-the output bag, the summary, configuration from the node's command line."""
+"""replay: outputs, bit-identical numbers, the output bag, the summary, configuration.
+
+Bit-identical vs Monitor fed from the bag and vs the node's callbacks; configuration from the
+node's command line.
+"""
 
 from __future__ import annotations
 
@@ -86,8 +89,10 @@ def bags(tmp_path_factory):
 
 
 def recording_render(record_dir: Path):
-    """figure.render, drawing as before and also saving what it was given (in the figure
-    child process too) as ``record_dir/<png name>.npz``."""
+    """Render with figure.render, and save what it was given as ``record_dir/<png name>.npz``.
+
+    Drawing as before (in the figure child process too).
+    """
     from mos_monitor.replay import figure
     real = figure.render
 
@@ -129,8 +134,10 @@ def test_outputs_and_columns(replayed):
 
 
 def test_the_figure_shows_the_first_trial(bags, replayed):
-    """Fig. 2A of trial 1: a PNG of the documented size that matplotlib reads back, drawn from
-    the CSV's own margins on the threatened side and the bag's platform velocity."""
+    """Fig. 2A of trial 1: a PNG of the documented size that matplotlib reads back.
+
+    Drawn from the CSV's own margins on the threatened side and the bag's platform velocity.
+    """
     from matplotlib.image import imread
     from mos_monitor.replay.figure import AFTER_S, BEFORE_S
     from test_replay_bags import PROFILES
@@ -201,10 +208,11 @@ def output_bag(path: Path) -> dict[str, list]:
             elif conn.msgtype == "std_msgs/msg/Bool":
                 value = msg.data
             elif conn.msgtype == "geometry_msgs/msg/PointStamped":
-                value = (msg.header.frame_id, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
-                         msg.point.x, msg.point.y, msg.point.z)
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                value = (msg.header.frame_id, stamp, msg.point.x, msg.point.y, msg.point.z)
             elif conn.msgtype == "geometry_msgs/msg/PolygonStamped":
-                value = (msg.header.frame_id, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                value = (msg.header.frame_id, stamp,
                          tuple((p.x, p.y, p.z) for p in msg.polygon.points))
             else:                                   # an input copied through
                 value = bytes(raw)
@@ -312,7 +320,8 @@ def test_ros_args_remap_and_params(tmp_path):
     code, text = run(bag, "-o", tmp_path / "c", "--no-figure", "--params-file", params,
                      "-r", "com:=/mocap/com", "-p", "compare_models:=false")
     assert code == 0, text
-    assert (tmp_path / "c" / "mocap.csv").read_bytes() == (tmp_path / "b" / "mocap.csv").read_bytes()
+    assert ((tmp_path / "c" / "mocap.csv").read_bytes()
+            == (tmp_path / "b" / "mocap.csv").read_bytes())
 
 
 def test_output_topic_remap_and_namespace(bags, tmp_path):

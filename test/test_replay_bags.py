@@ -53,7 +53,8 @@ def sha256(path: Path) -> str:
 def write_trial_bag(path: Path, profile: str = "small_backward", *, trials: int = 1,
                     trial_s: float = 8.0, lead_s: float = 1.0, rate_hz: float = 100.0,
                     com_topic: str = "/com", platform_topic: str = "/platform",
-                    trigger_topic: Optional[str] = "/trial_start", trigger_name: Optional[str] = None,
+                    trigger_topic: Optional[str] = "/trial_start",
+                    trigger_name: Optional[str] = None,
                     frame: str = "world", step_at: Optional[float] = None,
                     compression: bool = False, com_type: str = "nav_msgs/msg/Odometry",
                     extra: Sequence[tuple[str, str, int, bytes]] = (), seed: int = 1) -> Path:
@@ -135,5 +136,5 @@ def write_trial_bag(path: Path, profile: str = "small_backward", *, trials: int 
 
 
 def mcap_file(bag: Path) -> Path:
-    """The .mcap file of a bag directory written by :func:`write_trial_bag`."""
+    """Return the .mcap file of a bag directory written by :func:`write_trial_bag`."""
     return next(bag.glob("*.mcap"))

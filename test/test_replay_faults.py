@@ -1,5 +1,7 @@
-"""replay on damaged and unusable inputs: salvage with exit 3 and a report, exit 4 with a clear
-message naming the problem, never a traceback, inputs never modified."""
+"""replay on damaged and unusable inputs: salvage with exit 3 and a report, or exit 4.
+
+Exit 4 with a clear message naming the problem, never a traceback, inputs never modified.
+"""
 
 from __future__ import annotations
 
@@ -41,8 +43,10 @@ def zbag(tmp_path_factory) -> Path:
 
 
 def salvaged_reference(path: Path) -> list[tuple[int, str]]:
-    """(stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader over
-    every complete chunk, in log-time order, through a Monitor."""
+    """Return (stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader.
+
+    Over every complete chunk, in log-time order, through a Monitor.
+    """
     msgs = []
     with open(path, "rb") as f:
         try:
@@ -135,8 +139,10 @@ def test_undecompressable_chunk_is_skipped(zbag, tmp_path):
 
 
 def test_flipped_bytes_uncompressed(bag, tmp_path):
-    """Without compression or CRCs a flip inside message data cannot be seen by the container;
-    whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3."""
+    """Without compression or CRCs a flip inside message data cannot be seen by the container.
+
+    Whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3.
+    """
     for k, where in enumerate((0.3, 0.5, 0.8)):
         data = bytearray(mcap_file(bag).read_bytes())
         pos = int(len(data) * where)
@@ -197,8 +203,8 @@ def test_no_computable_sample(tmp_path):
 
 def test_undecodable_messages_are_counted(tmp_path):
     bag = write_trial_bag(tmp_path / "ud", "small_backward", trial_s=3.0,
-                          extra=[("/com", "nav_msgs/msg/Odometry", 10**18 + k, b"\x00\x01\x00\x00junk")
-                                 for k in range(3)])
+                          extra=[("/com", "nav_msgs/msg/Odometry", 10**18 + k,
+                                  b"\x00\x01\x00\x00junk") for k in range(3)])
     code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
     assert code == replay.EXIT_SALVAGED, text
     assert "/com: 3 messages could not be decoded" in text
@@ -282,8 +288,10 @@ def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
 
 
 def test_a_failing_commit_leaves_no_temporary_files(tmp_path, monkeypatch):
-    """An output that cannot be put in place at the end (it appeared meanwhile, the disk
-    filled): exit 5, and nothing half-done is left under a temporary name."""
+    """An output that cannot be put in place at the end: exit 5, no temporary files left.
+
+    It appeared meanwhile, or the disk filled; nothing half-done is left under a temporary name.
+    """
     original = atomic.AtomicFile.commit
 
     def commit(self):

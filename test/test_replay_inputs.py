@@ -1,6 +1,8 @@
-"""replay on the sample trial in the shapes a lab's tools write it: the same CSV and exit 0 as
-from the original bag, never marked salvaged; a damaged index loses nothing; a bad chunk is
-salvaged with exit 3."""
+"""replay on the sample trial in the shapes a lab's tools write it.
+
+The same CSV and exit 0 as from the original bag, never marked salvaged; a damaged index loses
+nothing; a bad chunk is salvaged with exit 3.
+"""
 
 from __future__ import annotations
 

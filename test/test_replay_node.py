@@ -1,5 +1,6 @@
-"""One core, two drivers: the same bag through replay and through the live node's callbacks
-(in this process, no DDS) gives bit-identical margins on every output topic.
+"""One core, two drivers: the same bag through replay and through the live node's callbacks.
+
+In this process, no DDS: bit-identical margins on every output topic.
 
 The node is driven exactly as its executor would drive it: for each bag message in log-time
 order, the callback of the node's own subscription on that topic, given raw bytes if the
@@ -35,9 +36,11 @@ def bits(x: float) -> bytes:
 
 
 def snapshot(msg, msg_type):
-    """The published values of a message as they go on the wire: serialized bytes as they
-    are, a (reused, mutable) message object serialized now (Point32 coordinates become
-    float32 there)."""
+    """Return the published values of a message as they go on the wire.
+
+    Serialized bytes as they are, a (reused, mutable) message object serialized now (Point32
+    coordinates become float32 there).
+    """
     raw = msg if isinstance(msg, bytes) else serialize_message(msg)
     msg = deserialize_message(raw, msg_type)
     name = type(msg).__name__

@@ -1,5 +1,8 @@
-"""replay's output folder: one run at a time (a second one is refused, exit 5, naming the
-first), and an existing output is never replaced without --force, whatever runs meanwhile."""
+"""replay's output folder: one run at a time, and an existing output is never replaced.
+
+A second run is refused (exit 5, naming the first), and an existing output is not replaced without
+--force, whatever runs meanwhile.
+"""
 
 from __future__ import annotations
 
@@ -44,7 +47,7 @@ def bag(tmp_path_factory):
 
 
 def holding(*args) -> subprocess.Popen:
-    """A replay that holds its output folder until released (see HOLD)."""
+    """Start a replay that holds its output folder until released (see HOLD)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen([sys.executable, "-c", HOLD, *map(str, args)], env=env,
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

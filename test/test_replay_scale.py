@@ -1,5 +1,7 @@
-"""Memory stays bounded: a 10x longer bag peaks within a few MB of the 1x bag (fresh
-processes, ru_maxrss), with every output written, figure included."""
+"""Memory stays bounded: a 10x longer bag peaks within a few MB of the 1x bag.
+
+Fresh processes, ru_maxrss, with every output written, figure included.
+"""
 
 from __future__ import annotations
 

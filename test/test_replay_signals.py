@@ -1,6 +1,9 @@
-"""replay stopped by Ctrl-C or SIGTERM, or hitting a full disk: one line from the main process,
-the documented exit code (130, 5), no traceback from any process (the CSV writer and figure
-children included), no child left running and nothing left in the output folder."""
+"""replay stopped by Ctrl-C or SIGTERM, or hitting a full disk, ends cleanly.
+
+One line from the main process, the documented exit code (130, 5), no traceback from any process
+(the CSV writer and figure children included), no child left running and nothing left in the output
+folder.
+"""
 
 from __future__ import annotations
 
@@ -60,7 +63,7 @@ def bag(tmp_path_factory) -> Path:
 
 
 def held(where: str, *args) -> subprocess.Popen:
-    """replay in a process group of its own, returned once its ``where`` is at work."""
+    """Start replay in a process group of its own; return it once its ``where`` is at work."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen([sys.executable, "-c", HOLD, where, *map(str, args)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -129,8 +132,10 @@ def run(*args) -> tuple[int, str]:
 
 
 def full_disk_for(monkeypatch, suffix: str) -> None:
-    """Every file the replay opens whose temporary name has ``.<suffix>.tmp-`` is /dev/full:
-    its writes fail with ENOSPC, as on a full disk (in forked children too)."""
+    """Make /dev/full every file the replay opens whose temporary name has ``.<suffix>.tmp-``.
+
+    Its writes fail with ENOSPC, as on a full disk (in forked children too).
+    """
     import builtins
 
     def fake_open(path, *args, **kw):
@@ -158,8 +163,10 @@ def test_disk_full_in_the_csv_writer_child(bag, tmp_path, monkeypatch, capfd):
 
 @pytest.mark.parametrize("parallel", [True, False])
 def test_disk_full_in_the_figure(bag, tmp_path, monkeypatch, capfd, parallel):
-    """The figure child (or, inside --jobs workers, the worker itself) writes onto a full
-    disk: matplotlib's own write fails."""
+    """The figure child (or, inside --jobs workers, the worker itself) writes onto a full disk.
+
+    matplotlib's own write fails.
+    """
     real = figure.render
     monkeypatch.setattr(figure, "render",
                         lambda path, **kw: real(Path("/dev/full"), **kw))

@@ -1,5 +1,8 @@
-"""mos_monitor.ros.rosconfig against rcl: which params-file sections apply to a node, the command
-line helpers, the shipped file, and the offline read leaving no context behind."""
+"""mos_monitor.ros.rosconfig against rcl.
+
+Which params-file sections apply to a node, the command line helpers, the shipped file, and the
+offline read leaving no context behind.
+"""
 
 from __future__ import annotations
 
@@ -89,8 +92,10 @@ def test_shipped_params_file_lists_every_parameter_and_is_valid(repo):
 
 
 def test_read_shuts_its_context_down(monkeypatch):
-    """Nothing forked after the offline read (--jobs workers, CSV and figure children)
-    inherits a live ROS context or DDS participant."""
+    """Nothing forked after the offline read inherits a live ROS context or DDS participant.
+
+    Forked: --jobs workers, CSV and figure children.
+    """
     made = []
     init = rosconfig.init_context
 

@@ -1,5 +1,8 @@
-"""bagread on cut and damaged bags: everything the data section holds comes out, equal to what
-mcap's own readers get; what was lost is reported with its place; inputs are only read."""
+"""bagread on cut and damaged bags: everything the data section holds comes out.
+
+Equal to what mcap's own readers get; what was lost is reported with its place; inputs are only
+read.
+"""
 
 from __future__ import annotations
 
@@ -28,7 +31,10 @@ def plain(messages):
 
 @pytest.fixture(scope="module")
 def healthy(write_mcap, sample_messages, tmp_path_factory) -> Path:
-    """The sample trial as rosbag2 records it (zstd chunks with CRCs), in ~30 small chunks."""
+    """Return the sample trial as rosbag2 records it (zstd chunks with CRCs).
+
+    In ~30 small chunks.
+    """
     return write_mcap(tmp_path_factory.mktemp("salvage") / "trial.mcap", sample_messages,
                       chunk_size=48 * 1024)
 
@@ -43,7 +49,7 @@ def summary_start(layout) -> int:
 
 
 def damaged(healthy: Path, tmp_path: Path, changes: dict[int, int], name="damaged.mcap") -> Path:
-    """A copy of ``healthy`` with bytes XOR-ed: {offset: mask}."""
+    """Return a copy of ``healthy`` with bytes XOR-ed: {offset: mask}."""
     data = bytearray(healthy.read_bytes())
     for offset, mask in changes.items():
         data[offset] ^= mask
@@ -100,9 +106,11 @@ def test_cut_recording_in_a_split_bag(write_rosbag2, sample_messages, tmp_path, 
 
 def test_cut_recording_of_a_file_compressed_bag(write_rosbag2, sample_messages, tmp_path,
                                                 mcap_messages):
-    """With --compression-mode file, rosbag2 compresses each file once it is closed: the file
-    being written when the recorder died is a plain, cut .mcap; its metadata.yaml lists it as
-    .mcap.zstd (or is missing)."""
+    """With --compression-mode file, a file cut by a dead recorder is a plain, cut .mcap.
+
+    rosbag2 compresses each file once it is closed, so the file being written when the recorder
+    died is a plain, cut .mcap; its metadata.yaml lists it as .mcap.zstd (or is missing).
+    """
     bag = write_rosbag2(tmp_path / "trial", sample_messages, split=2, compression_mode="file",
                         chunk_size=48 * 1024)
     import zstandard
@@ -118,7 +126,7 @@ def test_cut_recording_of_a_file_compressed_bag(write_rosbag2, sample_messages, 
 
 
 def test_a_cut_zstd_file_is_salvaged(write_rosbag2, sample_messages, tmp_path):
-    """zstd decodes in blocks of 128 KiB: a longer recording, so that some blocks are whole."""
+    """The zstd format decodes in blocks of 128 KiB: a longer recording, so that some are whole."""
     span = sample_messages[-1][2] - sample_messages[0][2] + 1
     longer = [(t, mt, lt + k * span, raw) for k in range(6) for t, mt, lt, raw in sample_messages]
     bag = write_rosbag2(tmp_path / "trial", longer, compression_mode="file", chunk_size=48 * 1024)
@@ -192,8 +200,10 @@ def test_bytes_flipped_across_the_summary_and_footer(healthy, layout, tmp_path,
 
 def test_damage_between_indexed_chunks_keeps_the_index(healthy, layout, tmp_path,
                                                        sample_messages):
-    """A broken message index record in the data section: rosbags reads every indexed chunk;
-    the damage is reported."""
+    """A broken message index record in the data section: rosbags reads every indexed chunk.
+
+    The damage is reported.
+    """
     chunks = [pos for pos, r in layout if isinstance(r, Chunk)]
     index_at = next(pos for pos, r in layout if pos > chunks[3] and isinstance(r, MessageIndex))
     bad = damaged(healthy, tmp_path, {index_at + 8: 0x40})      # its length's top byte

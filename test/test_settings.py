@@ -1,5 +1,7 @@
-"""The parameter table and the configuration checks shared by node and replay (no ROS:
-reading params files and the command line is test_rosconfig.py's)."""
+"""The parameter table and the configuration checks shared by node and replay (no ROS).
+
+Reading params files and the command line is test_rosconfig.py's.
+"""
 
 from __future__ import annotations
 
@@ -52,7 +54,8 @@ def test_cross_checks_name_the_parameter():
 
 def test_profiles_file_errors_name_the_file(tmp_path):
     bad = tmp_path / "p.yaml"
-    bad.write_text("profiles:\n  x:\n    sagittal:\n      pulses:\n        - {start: 1, end: 0, accel: 1}\n")
+    bad.write_text("profiles:\n  x:\n    sagittal:\n      pulses:\n"
+                   "        - {start: 1, end: 0, accel: 1}\n")
     with pytest.raises(ConfigurationError) as err:
         build_settings({"profiles_file": str(bad)})
     assert err.value.field == "profiles_file"

@@ -1,4 +1,4 @@
-"""Tests of the trial simulator (mos_monitor.simulate) and the bag writer (mos_monitor.io.bagwrite).
+"""Tests of the trial simulator (mos_monitor.simulate) and the bag writer (io.bagwrite).
 
 The physics is checked against the model core (linear pendulum, margins); the bags are read back
 with rosbags and with the mcap library; the shipped sample bags must equal what
@@ -25,7 +25,7 @@ SAGITTAL_TRIALS = ("small_forward", "small_backward", "large_forward", "large_ba
 
 @pytest.fixture(scope="module")
 def trials() -> dict[str, sim.SimulatedTrial]:
-    """The trials of the shipped sample bags (simulated once per module)."""
+    """Return the trials of the shipped sample bags (simulated once per module)."""
     return sim.sample_bag_trials()
 
 

@@ -1,5 +1,7 @@
-"""summary: a trial without a computed sample in its window is "no data" (neither yes nor no),
-in the table, the CSV and the mean ± SD rows, never a silent "no step"."""
+"""summary: a trial without a computed sample in its window is "no data".
+
+Neither yes nor no, in the table, the CSV and the mean ± SD rows, never a silent "no step".
+"""
 
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ W0, W1 = PROFILE.start, PROFILE.end + 1.0
 
 
 def tracked(index: int, times, margin: float = 0.05, step: bool = False, rejected: int = 0):
-    """A finished trial of PROFILE whose samples (at ``times``) all have ξmin = ``margin``."""
+    """Return a finished trial of PROFILE whose samples (at ``times``) have ξmin = ``margin``."""
     tracker = TrialTracker("b", index, T0, PROFILE, "nsh")
     for t in times:
         tracker.add(float(t), [margin, 1.0 if step else 0.0] * len(MODELS))
@@ -33,7 +35,7 @@ def tracked(index: int, times, margin: float = 0.05, step: bool = False, rejecte
 
 
 def mean_rows(table: str) -> list[str]:
-    """The mean ± SD rows of a summary table (not its heading)."""
+    """Return the mean ± SD rows of a summary table (not its heading)."""
     return [x for x in table.splitlines() if re.search(r"\d ± ", x)]
 
 

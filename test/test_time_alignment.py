@@ -1,5 +1,6 @@
-"""Replay gives, for every CoM sample, the margins of the platform state at the CoM's own stamp,
-in every arrival order and rate combination a lab produces (issue: time alignment).
+"""Replay gives every CoM sample the margins of the platform state at the CoM's own stamp.
+
+In every arrival order and rate combination a lab produces (issue: time alignment).
 
 The reference is computed here independently of the Monitor: the recorded platform stream
 linearly interpolated at each CoM stamp with numpy, then the model core's vectorized
@@ -34,8 +35,11 @@ SETTINGS = build_settings({})            # the defaults = the shipped config's s
 
 
 def platform_state(t):
-    """Lab x of the platform origin and its velocity at trial time t: a smooth backward
-    translation (1 − cos) so that linear interpolation between samples is not exact."""
+    """Return lab x of the platform origin and its velocity at trial time t.
+
+    A smooth backward translation (1 − cos), so that linear interpolation between samples is not
+    exact.
+    """
     t = np.asarray(t, dtype=float)
     inside = (t > 2.0) & (t < 2.6)
     u = np.clip(t - 2.0, 0.0, 0.6)
@@ -53,7 +57,10 @@ def com_state(t):
 
 def write_bag(path: Path, com_stamps, platform_stamps, com_log, platform_log, *,
               platform_offset_ns: int = 0, trigger_log=T0 + 2 * MS) -> Path:
-    """A bag in log-time order. The platform's stamps may carry a driver clock offset."""
+    """Write a bag in log-time order.
+
+    The platform's stamps may carry a driver clock offset.
+    """
     msgs = [(int(trigger_log), 2, "/trial_start", cdr.encode_header(T0, PROFILE))]
     for s, log in zip(platform_stamps, platform_log):
         x, v = platform_state((s - platform_offset_ns - T0) / S)
@@ -62,8 +69,8 @@ def write_bag(path: Path, com_stamps, platform_stamps, com_log, platform_log, *,
                                   (float(v), 0.0, 0.0))))
     for s, log in zip(com_stamps, com_log):
         x, v = com_state((s - T0) / S)
-        msgs.append((int(log), 1, "/com", odometry_cdr(int(s), "world", "com",
-                                                       (float(x), 0.8, 1.0), (float(v), 0.0, 0.0))))
+        raw = odometry_cdr(int(s), "world", "com", (float(x), 0.8, 1.0), (float(v), 0.0, 0.0))
+        msgs.append((int(log), 1, "/com", raw))
     msgs.sort(key=lambda m: (m[0], m[1]))
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
@@ -89,8 +96,10 @@ def replay_csv(bag: Path, out: Path, *args: str) -> tuple[int, list[dict], str]:
 
 def expected(com_stamps, com_x, com_v, platform_stamps, platform_x, platform_v, in_trial,
              t_trial):
-    """Every model's forward/backward margin with the platform interpolated at the CoM
-    stamps (numpy), Δ(t) where the sample is in the trial, static BoS elsewhere."""
+    """Return every model's forward/backward margin with the platform interpolated at CoM stamps.
+
+    Computed with numpy: Δ(t) where the sample is in the trial, static BoS elsewhere.
+    """
     base = platform_stamps[0]
     px = np.interp(com_stamps - base, platform_stamps - base, platform_x)
     pv = np.interp(com_stamps - base, platform_stamps - base, platform_v)
@@ -141,7 +150,8 @@ def stream_case(kind: str, seed: int = 0):
         com = np.array([T0 - S + round(k * S / 120) + 3 * MS for k in range(600)], dtype=np.int64)
         platform = np.array([T0 - S - 5 * MS + k * MS + 137_000 for k in range(5020)],
                             dtype=np.int64)
-        com_log = com + 2 * MS + np.array([rng.randrange(0, 500_000) for _ in com])  # mocap latency
+        # mocap latency
+        com_log = com + 2 * MS + np.array([rng.randrange(0, 500_000) for _ in com])
         platform_log = platform + np.array([rng.randrange(0, 300_000) for _ in platform])
     else:
         raise ValueError(kind)
@@ -214,7 +224,7 @@ def simulated(**kwargs):
 
 
 def truth_of(trial) -> dict:
-    """The margins of the simulator's recording with the platform at each CoM stamp."""
+    """Return the margins of the simulator's recording with the platform at each CoM stamp."""
     k = sim.LAB_AXIS["sagittal"]
     in_trial = trial.com_log_ns > trial.trigger_log_ns
     return expected(trial.stamps_ns, trial.com_position[:, k], trial.com_velocity[:, k],
