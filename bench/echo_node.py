@@ -2,38 +2,38 @@
 
 Run:  python bench/echo_node.py [--executor single|events] [--ros-args ...]
 
-Same executor and spin loop as mos_monitor (``mos_monitor.ros.executor.spin_until_stopped``), same QoS
-(sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
+Same executor and spin loop as mos_monitor (``mos_monitor.ros.executor.spin_until_stopped``), same
+QoS (sensor-data subscriptions on ``com`` and ``platform``, a reliable depth-10 publisher), same
 topic names (``~/margin/min``; the benchmark remaps the node name and inputs so that it can run
-beside the real node). Like mos_monitor it pairs each CoM message with the platform message of
-the same stamp, whichever arrives first, and answers when it has both: one Float64,
-``pose.position.x - platform x + 0.06`` (what mos_monitor's backward margin is for a CoM at
-rest with the default bounds), so the benchmark decodes both the same way. It computes
-nothing else.
+beside the real node). Like mos_monitor it pairs each CoM message with the platform message of the
+same stamp, whichever arrives first, and answers when it has both: one Float64,
+``pose.position.x - platform x + 0.06`` (what mos_monitor's backward margin is for a CoM at rest
+with the default bounds), so the benchmark decodes both the same way. It computes nothing else.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from mos_monitor.ros import rosconfig  # noqa: E402
-from mos_monitor.ros.executor import StopFlag, spin_until_stopped  # noqa: E402
+from mos_monitor.ros.executor import spin_until_stopped, StopFlag  # noqa: E402
 from mos_monitor.ros.node import input_qos, program_options  # noqa: E402
 
 BACKWARD_BOUND = -0.06
 
 
 class EchoNode(Node):
+
     def __init__(self) -> None:
         super().__init__("mos_monitor")
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

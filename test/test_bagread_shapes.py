@@ -1,10 +1,12 @@
-"""bagread on healthy bags in every shape rosbag2, rosbags and the mcap library write: every
-message, in log-time order, equal to what went in and to what rosbags reads; never salvaged."""
+"""bagread on healthy bags in every shape rosbag2, rosbags and the mcap library write.
+
+Every message, in log-time order, equal to what went in and to what rosbags reads; never salvaged.
+"""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
+import shutil
 
 import pytest
 from rosbags.rosbag2 import Reader
@@ -53,6 +55,7 @@ SHAPES = {
 
 
 class _Writers:
+
     def __init__(self, rosbag2, mcap, rosbags):
         self.rosbag2, self.mcap, self.rosbags = rosbag2, mcap, rosbags
 
@@ -98,8 +101,7 @@ def test_a_bare_file_of_a_bag_and_topic_selection(writers, sample_messages, tmp_
         part = [m for m in rosbags_read(file) if m[0] in ("/trial_start", "/com")]
         assert got == part and got
     with open_bag(bag) as b:
-        assert [m for m in b.messages({"/com"})] == [m for m in sample_messages
-                                                     if m[0] == "/com"]
+        assert list(b.messages({"/com"})) == [m for m in sample_messages if m[0] == "/com"]
         assert b.topics["/com"].msgtype == "nav_msgs/msg/Odometry"
         assert b.topics["/com"].count == sum(m[0] == "/com" for m in sample_messages)
 
@@ -124,8 +126,10 @@ def test_equal_log_times_keep_file_order(writers, tmp_path):
 
 
 def test_a_copy_without_metadata_yaml_is_complete(writers, sample_messages, tmp_path):
-    """A directory holding complete MCAP files from another tool (no metadata.yaml) is read
-    whole and reported complete, with a note: nothing to salvage."""
+    """A directory of complete MCAP files from another tool (no metadata.yaml) is read whole.
+
+    It is reported complete, with a note: nothing to salvage.
+    """
     bag = tmp_path / "trial"
     bag.mkdir()
     writers.mcap(bag / "trial.mcap", sample_messages, qos=False)

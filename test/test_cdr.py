@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import struct
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from rosbags.typesys import get_typestore, Stores
 
 from mos_monitor.io import cdr
-
-from rosbags.typesys import Stores, get_typestore
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -40,16 +39,17 @@ def header(stamp, frame):
 
 
 def odometry(stamp, frame, child, pos, vel, rest):
-    P, Q, V = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    P, Q = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
+    V = T["geometry_msgs/msg/Vector3"]
     return T["nav_msgs/msg/Odometry"](
         header=header(stamp, frame), child_frame_id=child,
         pose=T["geometry_msgs/msg/PoseWithCovariance"](
             pose=T["geometry_msgs/msg/Pose"](position=P(x=pos[0], y=pos[1], z=pos[2]),
-                                            orientation=Q(x=rest, y=0.0, z=0.0, w=1.0)),
+                                             orientation=Q(x=rest, y=0.0, z=0.0, w=1.0)),
             covariance=np.full(36, rest)),
         twist=T["geometry_msgs/msg/TwistWithCovariance"](
             twist=T["geometry_msgs/msg/Twist"](linear=V(x=vel[0], y=vel[1], z=vel[2]),
-                                              angular=V(x=rest, y=rest, z=rest)),
+                                               angular=V(x=rest, y=rest, z=rest)),
             covariance=np.full(36, -rest)))
 
 
@@ -82,7 +82,8 @@ def test_header_matches_rosbags(stamp, frame, little):
 @given(stamps, frames, st.tuples(floats, floats, floats), st.booleans())
 def test_point_stamped_matches_rosbags(stamp, frame, point, little):
     msg = T["geometry_msgs/msg/PointStamped"](
-        header=header(stamp, frame), point=T["geometry_msgs/msg/Point"](x=point[0], y=point[1], z=point[2]))
+        header=header(stamp, frame),
+        point=T["geometry_msgs/msg/Point"](x=point[0], y=point[1], z=point[2]))
     raw = ser(msg, "geometry_msgs/msg/PointStamped", little)
     stamp_ns, got_frame, got = cdr.decode_point_stamped(raw)
     assert (stamp_ns, got_frame) == (stamp[0] * 10**9 + stamp[1], frame)
@@ -90,7 +91,8 @@ def test_point_stamped_matches_rosbags(stamp, frame, point, little):
 
 
 @settings(max_examples=200, deadline=None)
-@given(stamps, frames, st.lists(st.tuples(finite32, finite32, finite32), max_size=12), st.booleans())
+@given(stamps, frames, st.lists(st.tuples(finite32, finite32, finite32), max_size=12),
+       st.booleans())
 def test_polygon_stamped_matches_rosbags(stamp, frame, points, little):
     P32 = T["geometry_msgs/msg/Point32"]
     msg = T["geometry_msgs/msg/PolygonStamped"](

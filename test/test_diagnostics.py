@@ -1,4 +1,7 @@
-"""The diagnostics content (mos_monitor.pipeline.diagnostics): plain records from a Monitor, no ROS."""
+"""The diagnostics content (mos_monitor.pipeline.diagnostics): plain records from a Monitor.
+
+No ROS.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +9,8 @@ import math
 
 import pytest
 
-from mos_monitor.pipeline import diagnostics as diag
 from mos_monitor.model import MODELS
+from mos_monitor.pipeline import diagnostics as diag
 from mos_monitor.pipeline.monitor import FAULTS, Monitor
 from mos_monitor.pipeline.settings import build_settings
 
@@ -22,7 +25,7 @@ def monitor(profiles_file):
 
 def feed(monitor: Monitor, n: int, *, start_ns: int = T0, dt_ns: int = 10_000_000,
          x: float = 0.02, platform: bool = True) -> int:
-    """n good samples (platform then CoM, same stamp); returns the next stamp."""
+    """Feed n good samples (platform then CoM, same stamp); return the next stamp."""
     t = start_ns
     for _ in range(n):
         if platform:
@@ -152,8 +155,8 @@ def test_trial_record_reports_minimum_per_model_and_its_time(monitor):
     assert trial.value("trial samples") == "300"
     for k, model in enumerate(MODELS):
         value, stamp = monitor.trial.minimum[k]
-        assert float(trial.value(f"{model} trial min margin (m)")) == pytest.approx(value,
-                                                                                   abs=1e-6)
+        assert float(trial.value(f"{model} trial min margin (m)")) == pytest.approx(
+            value, abs=1e-6)
         assert float(trial.value(f"{model} trial min time (s)")) == pytest.approx(
             (stamp - T0) * 1e-9, abs=1e-6)
     assert trial.value("step predicted") == "yes"

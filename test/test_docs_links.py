@@ -8,8 +8,8 @@ hyphens). Code (fenced blocks and inline ``code``) is not searched for links.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
+import re
 
 import pytest
 
@@ -24,19 +24,19 @@ _EXTERNAL = ("http://", "https://", "mailto:")
 
 
 def _prose(text: str) -> str:
-    """``text`` without fenced code blocks and inline code."""
+    """Return ``text`` without fenced code blocks and inline code."""
     return _INLINE_CODE.sub("", _FENCE.sub("", text))
 
 
 def slug(heading: str) -> str:
-    """The anchor GitHub gives a heading."""
+    """Return the anchor GitHub gives a heading."""
     text = re.sub(r"`([^`]*)`", r"\1", heading).strip().lower()
     text = re.sub(r"[^\w\- ]", "", text)
     return text.replace(" ", "-")
 
 
 def anchors(path: Path) -> set[str]:
-    """The heading anchors of a markdown file (repeated headings get -1, -2, ...)."""
+    """Return the heading anchors of a markdown file (repeated headings get -1, -2, ...)."""
     seen: dict[str, int] = {}
     out = set()
     for heading in _HEADING.findall(_FENCE.sub("", path.read_text(encoding="utf-8"))):
@@ -48,13 +48,15 @@ def anchors(path: Path) -> set[str]:
 
 
 def links(path: Path) -> list[str]:
-    """The link targets in a markdown file, outside code."""
+    """Return the link targets in a markdown file, outside code."""
     return _LINK.findall(_prose(path.read_text(encoding="utf-8")))
 
 
 def broken_links(path: Path) -> list[str]:
-    """The relative links of ``path`` whose file, or whose heading in a markdown file, does
-    not exist, each with the reason."""
+    """Return the relative links of ``path`` that do not resolve, each with the reason.
+
+    A link does not resolve when its file, or its heading in a markdown file, does not exist.
+    """
     bad = []
     for target in links(path):
         if target.startswith(_EXTERNAL):

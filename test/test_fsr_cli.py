@@ -1,5 +1,8 @@
-"""The ``fsr`` command: its outputs and CSV columns exactly as issue 9 names them, exit codes,
-configuration through the node's params file, atomic outputs, --jobs and the progress bar."""
+"""The ``fsr`` command: its outputs and CSV columns exactly as issue 9 names them.
+
+Also exit codes, configuration through the node's params file, atomic outputs, --jobs and the
+progress bar.
+"""
 
 from __future__ import annotations
 
@@ -239,6 +242,7 @@ def test_profile_axis():
 
 
 class _Tty(io.StringIO):
+
     def isatty(self):
         return True
 
@@ -266,7 +270,7 @@ def test_progress_bar_only_on_a_terminal():
 
 def test_console_script_and_wrapper(repo):
     assert '"fsr = mos_monitor.fsr.cli:main"' in (repo / "setup.py").read_text()
-    assert 'fsr)' in (repo / "mos").read_text()
+    assert "fsr)" in (repo / "mos").read_text()
     result = subprocess.run([sys.executable, "-m", "mos_monitor.fsr.cli", "--help"],
                             capture_output=True, text=True, cwd=repo, timeout=60)
     assert result.returncode == 0 and "threshold" in result.stdout

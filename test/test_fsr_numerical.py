@@ -16,13 +16,13 @@ from mos_monitor.fsr import grid, ocp
 from mos_monitor.fsr.ocp import ACCURATE, FIRST_ORDER, FsrSolver, Transcription
 from mos_monitor.fsr.threshold import solver_threshold
 from mos_monitor.model import (
-    G, AxisSchedule, Bounds, PendulumConstants, Subject, load_profiles, pulses_from_pairs,
+    AxisSchedule, Bounds, G, load_profiles, PendulumConstants, pulses_from_pairs, Subject,
 )
 from mos_monitor.model import fsr
 
 SUBJECT = Subject.from_measurements(1.75, 70.0)
 BOS = Bounds(0.20, -0.06)
-SMALL_GRID = dict(com_norms=(0.0, 0.75, 1.5), time_steps=2)
+SMALL_GRID = {"com_norms": (0.0, 0.75, 1.5), "time_steps": 2}
 PROFILES = ("sim_i", "sim_ii", "sim_iii", "fsr_three_pulse", "fsr_sinusoid")
 #: A short, coarse transcription for the tests that look inside a trajectory.
 QUICK = Transcription(dt=0.02, tail=1.0)
@@ -101,9 +101,11 @@ def _eq2_rhs(sub: Subject, tau: float, a: float, x: float) -> float:
 
 @pytest.mark.parametrize("model", ("nsh", "sh"))
 def test_optimal_trajectory_is_feasible_and_integrates_exactly(schedules, model):
-    """The trajectory obeys Eq. 2 (integrated here with an independent ODE solver between the
-    nodes), the CoP of Eq. 3 / Eq. 15 (recomputed here) stays in the BoS, and the CoM ends at
-    rest inside it."""
+    """The trajectory obeys Eq. 2, its CoP stays in the BoS, and the CoM ends at rest inside it.
+
+    Eq. 2 is integrated here with an independent ODE solver between the nodes; the CoP of Eq. 3 /
+    Eq. 15 is recomputed here.
+    """
     from scipy.integrate import solve_ivp
 
     sched = schedules["fsr_three_pulse"]
@@ -140,8 +142,10 @@ def test_optimal_trajectory_is_feasible_and_integrates_exactly(schedules, model)
 
 
 def test_finite_horizon_bias_decays_like_exp_minus_two_omega_tail(schedules):
-    """The optimum of a finite horizon is below the infinite-horizon edge, by ∝ e^{−2Ω·tail}
-    (docs/fsr.md): the stable mode must be matched at the end, itself decayed by e^{−Ω·tail}."""
+    """The optimum of a finite horizon is below the infinite-horizon edge, by ∝ e^{−2Ω·tail}.
+
+    See docs/fsr.md: the stable mode must be matched at the end, itself decayed by e^{−Ω·tail}.
+    """
     sched = schedules["sim_ii"]
     omega = fsr.velocity_scale(subject=SUBJECT)
     x0 = float(fsr.com_position(com_norm=1.5, bounds=BOS))

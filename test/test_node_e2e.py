@@ -21,18 +21,18 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+# after the importorskip: not at the top (E402), nor sortable before pytest (I100)
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402,I100
 from geometry_msgs.msg import PointStamped, PolygonStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Bool, Float64, Header  # noqa: E402
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from mos_monitor.model import MODELS, all_constants, axis_margins  # noqa: E402
+from mos_monitor.model import all_constants, axis_margins, MODELS  # noqa: E402
 from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
 from mos_monitor.pipeline.settings import build_settings  # noqa: E402
 from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, reliable_qos, trigger,
-    write_params,
+    NodeProcess, odometry, parse_diagnostics, reliable_qos, TestRos, trigger, write_params,
 )
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -122,8 +122,11 @@ class Rig:
         return self.stamp
 
     def warm_up(self) -> None:
-        """Static samples until every output topic has delivered (best-effort inputs: the very
-        first ones may be lost while the node's side of discovery completes)."""
+        """Publish static samples until every output topic has delivered.
+
+        Best-effort inputs: the very first ones may be lost while the node's side of discovery
+        completes.
+        """
         deadline = time.monotonic() + 20
         while not all(len(c) >= 2 for c in self.out.values()):
             assert time.monotonic() < deadline, "no output during warm-up"
@@ -173,7 +176,7 @@ def rig(ros_context, tmp_path_factory):
 
 
 def expected_trial(params: dict, times: np.ndarray) -> dict:
-    """The model core's margins (vectorized path) for the CoM at rest at OFFSET."""
+    """Return the model core's margins (vectorized path) for the CoM at rest at OFFSET."""
     settings = build_settings(params)
     profile = settings.profiles["test_pulse"]
     constants = all_constants(settings.subject)
@@ -206,7 +209,7 @@ def test_trial_margins_match_the_model_core(rig):
     got = {key: c.messages[first[key]:] for key, c in rig.out.items()}
     assert all(len(v) == n for v in got.values()), {k: len(v) for k, v in got.items()}
     for prefix, model in [("/mos_monitor/", "nsh")] + [(f"/mos_monitor/{m}/", m)
-                                                        for m in MODELS]:
+                                                       for m in MODELS]:
         for d in DIRECTIONS:
             values = np.array([m.data for m in got[f"{prefix}margin/{d}"]])
             np.testing.assert_allclose(values, exp[model][d], rtol=0, atol=1e-9,
@@ -277,8 +280,8 @@ def test_late_subscriber_sees_the_current_step_state(rig):
     rig.stamp += 50 * DT          # a fresh stretch, no faster than the receive clock
     rig.lockstep(rig.stamp)
     assert rig.out["/mos_monitor/step_predicted"].last.data is True
-    assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(0.10 - OFFSET[0],
-                                                                            abs=1e-9)
+    assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(
+        0.10 - OFFSET[0], abs=1e-9)
     late = TestRos("late_subscriber")
     try:
         flag = late.collect(Bool, "/mos_monitor/step_predicted", reliable_qos(1, True))
@@ -295,11 +298,12 @@ def test_late_subscriber_sees_the_current_step_state(rig):
 def test_bad_input_is_counted_reported_and_publishes_nothing(rig):
     rig.lockstep(rig.next_stamp())
     last = rig.stamp
-    at_rest = dict(com_vel=(0.0, 0.0, 0.0), plat_vel=(0.0, 0.0, 0.0))
+    at_rest = {"com_vel": (0.0, 0.0, 0.0), "plat_vel": (0.0, 0.0, 0.0)}
     plat = PLATFORM_ORIGIN
     com = tuple(p + o for p, o in zip(plat, OFFSET))
     bad = {
-        "com_nonfinite": lambda: rig.send(last + DT, (math.nan, 0.0, 0.9), plat_pos=plat, **at_rest),
+        "com_nonfinite": lambda: rig.send(last + DT, (math.nan, 0.0, 0.9), plat_pos=plat,
+                                          **at_rest),
         "com_stamp_backwards": lambda: rig.send(last - 3 * DT, com, plat_pos=plat, **at_rest),
         "com_stamp_duplicate": lambda: rig.com.publish(odometry(last, com)),
         "com_frame": lambda: rig.send(last + 2 * DT, com, plat_pos=plat, frame="mocap", **at_rest),

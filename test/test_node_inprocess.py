@@ -1,5 +1,7 @@
-"""The node's callbacks in this process: parameters and descriptors, start-up errors, run-time
-changes, every kind of bad input (counted, reported, nothing published), the clock-jump reset.
+"""The node's callbacks in this process.
+
+Parameters and descriptors, start-up errors, run-time changes, every kind of bad input (counted,
+reported, nothing published), the clock-jump reset.
 
 The same behaviours are exercised over DDS against the node in its own process in
 test_node_e2e.py; here they are fast and exhaustive.
@@ -15,18 +17,18 @@ rclpy = pytest.importorskip("rclpy")
 
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 
-from mos_monitor.pipeline import diagnostics as diag  # noqa: E402
-from mos_monitor.model import MODELS, ConfigurationError  # noqa: E402
-from mos_monitor.pipeline.monitor import FAULTS, Monitor  # noqa: E402
 from mos_monitor.io import cdr  # noqa: E402
+from mos_monitor.model import ConfigurationError, MODELS  # noqa: E402
+from mos_monitor.pipeline import diagnostics as diag  # noqa: E402
+from mos_monitor.pipeline.monitor import FAULTS, Monitor  # noqa: E402
+from mos_monitor.pipeline.settings import build_settings, PARAMETERS  # noqa: E402
 from mos_monitor.ros.node import MonitorNode, program_options  # noqa: E402
 from mos_monitor.ros.rosconfig import CommandLineError  # noqa: E402
-from mos_monitor.pipeline.settings import PARAMETERS, build_settings  # noqa: E402
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from ros_helpers import trigger, write_params  # noqa: E402
 from ros_helpers import odometry as odometry_msg  # noqa: E402
+from ros_helpers import trigger, write_params  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -36,18 +38,20 @@ DT = 10_000_000
 
 
 def odometry(*args, **kwargs) -> bytes:
-    """What the node's raw Odometry subscriptions receive."""
+    """Return what the node's raw Odometry subscriptions receive."""
     return serialize_message(odometry_msg(*args, **kwargs))
 
 
 def header(*args, **kwargs) -> bytes:
-    """What the node's raw trial_start subscription receives."""
+    """Return what the node's raw trial_start subscription receives."""
     return serialize_message(trigger(*args, **kwargs))
 
 
 class Spy:
-    """Replaces ``publish`` of every publisher of the node's own topics; records messages
-    (serialized ones, as the node publishes its outputs, are deserialized)."""
+    """A stand-in for ``publish`` of every publisher of the node's own topics.
+
+    It records messages (serialized ones, as the node publishes its outputs, are deserialized).
+    """
 
     def __init__(self, node: MonitorNode) -> None:
         self.sent: dict[str, list] = {}
@@ -253,8 +257,8 @@ def test_raw_odometry_reading_matches_rclpy():
     finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
     @hyp.settings(max_examples=300, deadline=None)
-    @hyp.given(st.text(max_size=40), st.text(max_size=40), st.lists(finite, min_size=9,
-                                                                     max_size=9))
+    @hyp.given(st.text(max_size=40), st.text(max_size=40),
+               st.lists(finite, min_size=9, max_size=9))
     def check(frame, child, values):
         values[0] = min(abs(values[0]), 1e6)
         if "\x00" in frame or "\x00" in child:
@@ -311,7 +315,7 @@ def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, p
     for t in topics:
         assert len(spy.sent[t]) == 1, t
     for prefix, k in [("/mos_monitor/", 1)] + [(f"/mos_monitor/{m}/", i)
-                                                for i, m in enumerate(MODELS)]:
+                                               for i, m in enumerate(MODELS)]:
         m = expected.margins[k]
         assert spy.last(prefix + "margin/forward").data == m.axes[0].plus
         assert spy.last(prefix + "margin/backward").data == m.axes[0].minus
@@ -337,7 +341,7 @@ BAD_INPUTS = {
     "com_stamp_backwards": lambda n, t: n._on_com(odometry(t - DT, (0.3, 0, 0.9))),
     "com_stamp_duplicate": lambda n, t: n._on_com(odometry(t, (0.3, 0, 0.9))),
     "com_frame": lambda n, t: n._on_com(odometry(t + DT, (0.3, 0, 0.9),
-                                                          frame_id="mocap")),
+                                                 frame_id="mocap")),
     "platform_stale": lambda n, t: (n._on_com(odometry(t + 10 * DT, (0.3, 0, 0.9))),
                                     setattr(n.receive_clock, "t", t + S), n._on_pairing_timer()),
     "platform_extrapolated": lambda n, t: (n._on_com(odometry(t + DT, (0.3, 0, 0.9))),

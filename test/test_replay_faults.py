@@ -1,26 +1,27 @@
-"""replay on damaged and unusable inputs: salvage with exit 3 and a report, exit 4 with a clear
-message naming the problem, never a traceback, inputs never modified."""
+"""replay on damaged and unusable inputs: salvage with exit 3 and a report, or exit 4.
+
+Exit 4 with a clear message naming the problem, never a traceback, inputs never modified.
+"""
 
 from __future__ import annotations
 
 import csv
 import io
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
-import pytest
 from mcap.reader import NonSeekingReader
+import pytest
 
+from mos_monitor import replay
 from mos_monitor.io import atomic
 from mos_monitor.io import cdr
-from mos_monitor import replay
 from mos_monitor.pipeline.monitor import Monitor
 from mos_monitor.pipeline.settings import build_settings
-
 from ros_helpers import params_file_values
-from test_replay_bags import REPO, mcap_file, sha256, write_trial_bag
+from test_replay_bags import mcap_file, REPO, sha256, write_trial_bag
 
 
 def run(*args) -> tuple[int, str]:
@@ -42,8 +43,10 @@ def zbag(tmp_path_factory) -> Path:
 
 
 def salvaged_reference(path: Path) -> list[tuple[int, str]]:
-    """(stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader over
-    every complete chunk, in log-time order, through a Monitor."""
+    """Return (stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader.
+
+    Over every complete chunk, in log-time order, through a Monitor.
+    """
     msgs = []
     with open(path, "rb") as f:
         try:
@@ -136,8 +139,10 @@ def test_undecompressable_chunk_is_skipped(zbag, tmp_path):
 
 
 def test_flipped_bytes_uncompressed(bag, tmp_path):
-    """Without compression or CRCs a flip inside message data cannot be seen by the container;
-    whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3."""
+    """Without compression or CRCs a flip inside message data cannot be seen by the container.
+
+    Whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3.
+    """
     for k, where in enumerate((0.3, 0.5, 0.8)):
         data = bytearray(mcap_file(bag).read_bytes())
         pos = int(len(data) * where)
@@ -198,8 +203,8 @@ def test_no_computable_sample(tmp_path):
 
 def test_undecodable_messages_are_counted(tmp_path):
     bag = write_trial_bag(tmp_path / "ud", "small_backward", trial_s=3.0,
-                          extra=[("/com", "nav_msgs/msg/Odometry", 10**18 + k, b"\x00\x01\x00\x00junk")
-                                 for k in range(3)])
+                          extra=[("/com", "nav_msgs/msg/Odometry", 10**18 + k,
+                                  b"\x00\x01\x00\x00junk") for k in range(3)])
     code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
     assert code == replay.EXIT_SALVAGED, text
     assert "/com: 3 messages could not be decoded" in text
@@ -273,8 +278,8 @@ def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
     with open(out, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        stamps = [m.log_time for _, _, m in reader.iter_messages(topics=["/mos_monitor/margin/min"],
-                                                                   log_time_order=False)]
+        stamps = [m.log_time for _, _, m in reader.iter_messages(
+            topics=["/mos_monitor/margin/min"], log_time_order=False)]
         assert len(stamps) > 1200
         assert min(c.message_start_time for c in summary.chunk_indexes) <= min(stamps)
         assert max(c.message_end_time for c in summary.chunk_indexes) >= max(stamps)
@@ -283,8 +288,10 @@ def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
 
 
 def test_a_failing_commit_leaves_no_temporary_files(tmp_path, monkeypatch):
-    """An output that cannot be put in place at the end (it appeared meanwhile, the disk
-    filled): exit 5, and nothing half-done is left under a temporary name."""
+    """An output that cannot be put in place at the end: exit 5, no temporary files left.
+
+    It appeared meanwhile, or the disk filled; nothing half-done is left under a temporary name.
+    """
     original = atomic.AtomicFile.commit
 
     def commit(self):

@@ -1,19 +1,20 @@
-"""A damaged chunk that held a trigger: the samples after it belong to no trial until the next
-trigger (never to the trial before), and the trials keep the recording's numbers.
+"""Replay of a recording whose damaged chunk held a trigger.
 
-The recording is the simulator's: four trials of small_backward, each with its trigger, in
-chunks of about 7 s (so that some chunks hold no trigger). One chunk in the middle is damaged so that it cannot be decompressed.
+The samples after the lost trigger belong to no trial until the next trigger (never to the
+trial before), and the trials keep the recording's numbers. The recording is the simulator's:
+four trials of small_backward, each with its trigger, in chunks of about 7 s (so that some
+chunks hold no trigger). One chunk is damaged so that it cannot be decompressed.
 """
 
 from __future__ import annotations
 
 import csv
 import io
-import shutil
 from pathlib import Path
+import shutil
 
-import pytest
 from mcap.reader import make_reader
+import pytest
 
 from mos_monitor import replay
 from mos_monitor import simulate
@@ -30,7 +31,8 @@ def run(*args) -> tuple[int, str]:
 def session(tmp_path_factory) -> Path:
     """Four trials, one trigger each; returns the bag directory."""
     out = tmp_path_factory.mktemp("lost") / "session"
-    assert simulate.main(["small_backward", "--repeat", "4", "--duration", "12", "-o", str(out), "-q"]) == 0
+    args = ["small_backward", "--repeat", "4", "--duration", "12", "-o", str(out), "-q"]
+    assert simulate.main(args) == 0
     return out
 
 
@@ -55,9 +57,12 @@ def chunks_with_index(path: Path) -> list[tuple[int, int, int, list[int]]]:
 
 
 def damage(bag: Path, dest: Path, when_ns: int, *, drop_index: bool = False) -> tuple[int, int]:
-    """Copy ``bag`` to ``dest`` with the chunk holding log time ``when_ns`` made unreadable
-    (its zstd frame's magic number zeroed). ``drop_index``: its message index records turned into
-    records of an unknown (user) opcode, as if the file had none. Returns the chunk's span."""
+    """Copy ``bag`` to ``dest`` with the chunk holding log time ``when_ns`` made unreadable.
+
+    The chunk's zstd frame gets its magic number zeroed. ``drop_index``: its message index
+    records are turned into records of an unknown (user) opcode, as if the file had none.
+    Returns the chunk's span of log times.
+    """
     shutil.copytree(bag, dest)
     path = mcap_of(dest)
     data = bytearray(path.read_bytes())

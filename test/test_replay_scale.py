@@ -1,13 +1,15 @@
-"""Memory stays bounded: a 10x longer bag peaks within a few MB of the 1x bag (fresh
-processes, ru_maxrss), with every output written, figure included."""
+"""Memory stays bounded: a 10x longer bag peaks within a few MB of the 1x bag.
+
+Fresh processes, ru_maxrss, with every output written, figure included.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 

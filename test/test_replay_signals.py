@@ -1,23 +1,25 @@
-"""replay stopped by Ctrl-C or SIGTERM, or hitting a full disk: one line from the main process,
-the documented exit code (130, 5), no traceback from any process (the CSV writer and figure
-children included), no child left running and nothing left in the output folder."""
+"""replay stopped by Ctrl-C or SIGTERM, or hitting a full disk, ends cleanly.
+
+One line from the main process, the documented exit code (130, 5), no traceback from any process
+(the CSV writer and figure children included), no child left running and nothing left in the output
+folder.
+"""
 
 from __future__ import annotations
 
 import errno
 import io
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from mos_monitor import replay
 from mos_monitor.io import atomic, children, csvout
 from mos_monitor.replay import figure
-
 from test_replay_bags import REPO, write_trial_bag
 
 #: replay.main in a child process whose figure child or CSV writer child (``sys.argv[1]``)
@@ -61,7 +63,7 @@ def bag(tmp_path_factory) -> Path:
 
 
 def held(where: str, *args) -> subprocess.Popen:
-    """replay in a process group of its own, returned once its ``where`` is at work."""
+    """Start replay in a process group of its own; return it once its ``where`` is at work."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen([sys.executable, "-c", HOLD, where, *map(str, args)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -130,8 +132,10 @@ def run(*args) -> tuple[int, str]:
 
 
 def full_disk_for(monkeypatch, suffix: str) -> None:
-    """Every file the replay opens whose temporary name has ``.<suffix>.tmp-`` is /dev/full:
-    its writes fail with ENOSPC, as on a full disk (in forked children too)."""
+    """Make /dev/full every file the replay opens whose temporary name has ``.<suffix>.tmp-``.
+
+    Its writes fail with ENOSPC, as on a full disk (in forked children too).
+    """
     import builtins
 
     def fake_open(path, *args, **kw):
@@ -159,8 +163,10 @@ def test_disk_full_in_the_csv_writer_child(bag, tmp_path, monkeypatch, capfd):
 
 @pytest.mark.parametrize("parallel", [True, False])
 def test_disk_full_in_the_figure(bag, tmp_path, monkeypatch, capfd, parallel):
-    """The figure child (or, inside --jobs workers, the worker itself) writes onto a full
-    disk: matplotlib's own write fails."""
+    """The figure child (or, inside --jobs workers, the worker itself) writes onto a full disk.
+
+    matplotlib's own write fails.
+    """
     real = figure.render
     monkeypatch.setattr(figure, "render",
                         lambda path, **kw: real(Path("/dev/full"), **kw))
@@ -188,8 +194,8 @@ def test_disk_full_for_the_summary(bag, tmp_path, monkeypatch, capfd):
     assert not [n for n in outputs_left(tmp_path / "out") if ".tmp-" in n or n.startswith(".")]
 
 
-def test_a_bug_in_a_child_is_an_internal_error_with_its_traceback(bag, tmp_path, monkeypatch,
-                                                                    capfd):
+def test_a_bug_in_a_child_is_an_internal_error_with_its_traceback(
+        bag, tmp_path, monkeypatch, capfd):
     def broken(path, **kw):
         raise ValueError("a bug in the figure code")
     monkeypatch.setattr(figure, "render", broken)
@@ -205,8 +211,8 @@ def test_child_outcomes():
     where = Path("out/x.csv")
     children.child_outcome(("ok",), 0, "CSV", where)
     with pytest.raises(atomic.OutputError, match=r"x.csv: cannot write the CSV: No space"):
-        children.child_outcome(children.failure(OSError(errno.ENOSPC, "No space left on device")),
-                              0, "CSV", where)
+        children.child_outcome(
+            children.failure(OSError(errno.ENOSPC, "No space left on device")), 0, "CSV", where)
     with pytest.raises(atomic.OutputError, match="the CSV process was killed by SIGKILL"):
         children.child_outcome(None, -signal.SIGKILL, "CSV", where)
     with pytest.raises(atomic.OutputError, match=r"ended unexpectedly \(exit code 3\)"):

@@ -27,22 +27,22 @@ from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import dataclass, replace
 import math
+from pathlib import Path
 import signal
 import sys
 import traceback
-from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Mapping, Optional, Sequence, TextIO
 
-from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, PerturbationProfile, Subject
-from ..model import fsr as analytic
-from ..model import load_profiles
-from ..io.atomic import AtomicFile, OutputError
-from ..pipeline.settings import build_settings, package_config_dir, static_bounds
 from . import grid, sensitivity, threshold
 from .ocp import ACCURATE, FIRST_ORDER
 from .parallel import Progress
+from ..io.atomic import AtomicFile, OutputError
+from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, PerturbationProfile, Subject
+from ..model import fsr as analytic
+from ..model import load_profiles
+from ..pipeline.settings import build_settings, package_config_dir, static_bounds
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_CHECK, EXIT_OUTPUT = 0, 1, 2, 3, 5
 EXIT_INTERRUPTED = 130
@@ -73,15 +73,18 @@ class Configuration:
 
 def load_configuration(params_files: Sequence[str],
                        profiles_files: Sequence[str] = ()) -> Configuration:
-    """The subject, BoS bounds and profiles, read as the node reads them.
+    """Return the subject, BoS bounds and profiles, read as the node reads them.
 
     The one place this command reads configuration. Parameters files as for the node and
     ``replay`` (default: the package's ``config/mos_monitor.yaml``; later files win); profiles
     from ``profiles_files`` if given (later files win), else the parameters' ``profiles_file``
     over the package's ``config/fsr_profiles.yaml``.
 
-    Raises:
-        ConfigurationError: naming the parameter or profiles-file field that is wrong.
+    Raises
+    ------
+    ConfigurationError
+        Naming the parameter or profiles-file field that is wrong.
+
     """
     from ..ros import rosconfig
     files = list(params_files) or [str(package_config_dir() / "mos_monitor.yaml")]
@@ -102,13 +105,13 @@ def load_configuration(params_files: Sequence[str],
 
 
 def quiet_stance_com(axis: str) -> float:
-    """The default CoM position standing still: the simulated person's quiet stance, m."""
+    """Return the default CoM position standing still: the simulated person's quiet stance, m."""
     from ..simulate import ControllerParams
     return float(ControllerParams().reference.get(axis, 0.0))
 
 
 def profile_axis(profile: PerturbationProfile, requested: str) -> str:
-    """``requested``, or for ``auto`` the profile's only moving axis (else sagittal)."""
+    """Return ``requested``, or for ``auto`` the profile's only moving axis (else sagittal)."""
     if requested != "auto":
         return requested
     moving = [a for a in AXES if not profile.axis(a).is_empty]
@@ -118,6 +121,7 @@ def profile_axis(profile: PerturbationProfile, requested: str) -> str:
 # -- the command line -----------------------------------------------------------------------------
 
 class _Parser(argparse.ArgumentParser):
+
     def error(self, message: str) -> None:  # exit 2 with one line, no traceback
         raise UsageError(message)
 
@@ -247,14 +251,14 @@ class Outputs:
                 raise OutputError("outputs exist already (use --force to replace them): "
                                   + ", ".join(existing))
 
-    def open(self, name: str, *, binary: bool = False) -> AtomicFile:
+    def open_file(self, name: str, *, binary: bool = False) -> AtomicFile:
         path = next(p for p in self.paths if p.name == name)
         f = AtomicFile(path, force=self.force, binary=binary)
         self.files.append(f)
         return f
 
     def csv(self, name: str, columns: Sequence[str], rows) -> None:
-        f = self.open(name)
+        f = self.open_file(name)
         w = csv.writer(f.f, lineterminator="\n")
         w.writerow(columns)
         for row in rows:
@@ -307,7 +311,7 @@ def cmd_map(args, config: Configuration, outputs_for, stdout: TextIO) -> int:
         rows = fmap.rows()
         outputs.csv(f"{name}_fsr_map.csv", grid.map_columns(), rows)
         if not args.no_figure:
-            figures.draw_map(outputs.open(f"{name}_fsr_map.png", binary=True).f, name=name,
+            figures.draw_map(outputs.open_file(f"{name}_fsr_map.png", binary=True).f, name=name,
                              subject=config.subject, bounds=bounds, schedule=schedule,
                              grid=fmap, axis=axis, model=args.figure_model,
                              caption=_subject_caption(config, axis))
@@ -378,7 +382,7 @@ def cmd_verify(args, config: Configuration, outputs_for, stdout: TextIO) -> int:
     if not args.no_figure:
         from . import figures
         figures.draw_verification(
-            outputs.open("fsr_verify.png", binary=True).f, rows=rows,
+            outputs.open_file("fsr_verify.png", binary=True).f, rows=rows,
             caption=f"analytic vs optimal control ({tr.describe()})",
             first_order=first[1] if first else None,
             first_order_caption=f"first order ({first[0].describe()})" if first else "")
@@ -399,7 +403,8 @@ def cmd_sensitivity(args, config: Configuration, outputs_for, stdout: TextIO) ->
     print("\n".join(lines), file=stdout)
     if not args.no_figure:
         from . import figures
-        figures.draw_sensitivity(outputs.open("fsr_sensitivity.png", binary=True).f, rows=rows,
+        figures.draw_sensitivity(outputs.open_file("fsr_sensitivity.png", binary=True).f,
+                                 rows=rows,
                                  caption="NSh − Sh, Table 3 sweeps; "
                                  + _subject_caption(config, "sagittal"))
     return EXIT_OK
@@ -458,7 +463,7 @@ COMMANDS = {"map": cmd_map, "verify": cmd_verify, "sensitivity": cmd_sensitivity
 
 def run(argv: Sequence[str], stdout: Optional[TextIO] = None,
         stderr: Optional[TextIO] = None) -> int:
-    """The whole command; returns the exit code."""
+    """Run the whole command; return the exit code."""
     stdout = stdout or sys.stdout
     stderr = stderr or sys.stderr
 

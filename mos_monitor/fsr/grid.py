@@ -13,10 +13,10 @@ from typing import Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from ..model import MODELS, AxisSchedule, Bounds, PendulumConstants, Subject
-from ..model import fsr as analytic
 from .ocp import ACCURATE, FsrSolver, Transcription
 from .parallel import Progress, run_all
+from ..model import AxisSchedule, Bounds, MODELS, PendulumConstants, Subject
+from ..model import fsr as analytic
 
 #: Models whose FSR the optimal-control check covers (Hof's static BoS is NSh at rest).
 VERIFY_MODELS: tuple[str, ...] = ("nsh", "sh")
@@ -39,12 +39,19 @@ def map_columns(models: Sequence[str] = MODELS) -> list[str]:
 class FsrMap:
     """The analytic FSR edges of every model on a grid of times × CoM positions.
 
-    Attributes:
-        times: initial times, s (trial time, as in the profile).
-        com_norms: normalized CoM positions (μmax − x)/ℓ_BoS.
-        x: the CoM positions, m.
-        upper, lower: per model, v+ and v− (m/s) of shape (len(times), len(com_norms)).
-        omega: ω = √(g/ℓ), the paper's velocity normalization, 1/s.
+    Attributes
+    ----------
+    times
+        Initial times, s (trial time, as in the profile).
+    com_norms
+        Normalized CoM positions (μmax − x)/ℓ_BoS.
+    x
+        The CoM positions, m.
+    upper, lower
+        Per model, v+ and v− (m/s) of shape (len(times), len(com_norms)).
+    omega
+        ω = √(g/ℓ), the paper's velocity normalization, 1/s.
+
     """
 
     times: np.ndarray
@@ -55,7 +62,7 @@ class FsrMap:
     omega: float
 
     def rows(self) -> list[list[float]]:
-        """The CSV rows in :func:`map_columns` order: time-major, CoM position inner."""
+        """Return the CSV rows in :func:`map_columns` order: time-major, CoM position inner."""
         out = []
         for i, t in enumerate(self.times.tolist()):
             for j, (cn, x) in enumerate(zip(self.com_norms.tolist(), self.x.tolist())):
@@ -70,7 +77,7 @@ def fsr_map(*, subject: Subject, bounds: Bounds, schedule: AxisSchedule,
             times: Optional[Sequence[float]] = None,
             com_norms: Sequence[float] = analytic.PAPER_COM_NORMS,
             models: Sequence[str] = MODELS) -> FsrMap:
-    """The analytic map on ``times`` (default: the paper's tenths) × ``com_norms``."""
+    """Return the analytic map on ``times`` (default: the paper's tenths) × ``com_norms``."""
     if times is None:
         times_arr, _ = analytic.paper_grid(schedule=schedule)
     else:
@@ -103,7 +110,10 @@ class LpTask:
 
 
 def solve_task(task: LpTask) -> list[float]:
-    """The numerical FSR edge (m/s) at each x0 of ``task`` (a module-level function, for pools)."""
+    """Return the numerical FSR edge (m/s) at each x0 of ``task``.
+
+    A module-level function, for pools.
+    """
     solver = FsrSolver(subject=task.subject, bounds=task.bounds, schedule=task.schedule,
                        model=task.model, transcription=task.transcription)
     return [solver.boundary(x0=x0, t0=task.t0, side=task.side) for x0 in task.x0s]
@@ -126,21 +136,33 @@ def verify(*, subject: Subject, bounds: Bounds, schedules: Mapping[str, AxisSche
            com_norms: Sequence[float] = analytic.PAPER_COM_NORMS,
            time_steps: int = analytic.PAPER_TIME_STEPS, jobs: int = 1,
            progress: Optional[Progress] = None) -> list[VerifyRow]:
-    """The upper FSR edge, analytic against optimal control, on the paper's grid.
+    """Return the upper FSR edge, analytic against optimal control, on the paper's grid.
 
-    Args:
-        subject, bounds: the person and the static BoS on the schedules' axis.
-        schedules: the perturbations to check, by profile name.
-        models: models to check (``nsh``, ``sh``; ``hof`` works too).
-        transcription: how the linear programs are discretized.
-        com_norms: normalized CoM positions.
-        time_steps: initial times per schedule, from its first to its last acceleration.
-        jobs: processes.
-        progress: advanced by one per linear program.
+    Parameters
+    ----------
+    subject, bounds
+        The person and the static BoS on the schedules' axis.
+    schedules
+        The perturbations to check, by profile name.
+    models
+        Models to check (``nsh``, ``sh``; ``hof`` works too).
+    transcription
+        How the linear programs are discretized.
+    com_norms
+        Normalized CoM positions.
+    time_steps
+        Initial times per schedule, from its first to its last acceleration.
+    jobs
+        Processes.
+    progress
+        Advanced by one per linear program.
 
-    Returns:
+    Returns
+    -------
+    list[VerifyRow]
         One :class:`VerifyRow` per profile, model, time and CoM position (in that nesting),
         with error_mm = (numerical − analytic)/Ω in mm (Ω of the model: ω or ω1).
+
     """
     norms = np.asarray(com_norms, dtype=float)
     x0s = tuple(analytic.com_position(com_norm=norms, bounds=bounds).tolist())
@@ -164,7 +186,7 @@ def verify(*, subject: Subject, bounds: Bounds, schedules: Mapping[str, AxisSche
 
 
 def max_errors(rows: Sequence[VerifyRow]) -> dict[tuple[str, str], float]:
-    """max |error_mm| per (profile, model), in the rows' order."""
+    """Return max |error_mm| per (profile, model), in the rows' order."""
     out: dict[tuple[str, str], float] = {}
     for r in rows:
         key = (r.profile, r.model)

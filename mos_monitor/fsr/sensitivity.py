@@ -1,9 +1,9 @@
 """What ignoring the foot-ground shear changes: the NSh − Sh FSR difference of the paper's Fig. 3.
 
-The sweeps are the "Sh vs. NSh" rows of Table 3, with the corrections listed in docs/model.md: a backward
-translation, acceleration p1 = −a on [0, d), deceleration +a on [d + δ, 2d + δ) (pulse duration
-d, interpulse delay δ), the CoM at 0.5 of the foot except in its own sweep; the magnitude row
-prints p1 ∈ [−1, ..., 3], meant as [−1, ..., −3] with p2 = −p1. For each setting the upper FSR
+The sweeps are the "Sh vs. NSh" rows of Table 3, with the corrections listed in docs/model.md: a
+backward translation, acceleration p1 = −a on [0, d), deceleration +a on [d + δ, 2d + δ) (pulse
+duration d, interpulse delay δ), the CoM at 0.5 of the foot except in its own sweep; the magnitude
+row prints p1 ∈ [−1, ..., 3], meant as [−1, ..., −3] with p2 = −p1. For each setting the upper FSR
 edges of both models are evaluated at 100 times evenly spaced in [0, Df] (closed form,
 :mod:`mos_monitor.model.fsr`) and differenced as in the paper: (v+_NSh − v+_Sh)/ω, in mm.
 """
@@ -29,9 +29,11 @@ MAGNITUDE, DURATION, DELAY, COM_NORM = 1.0, 0.3, 0.0, 0.5
 def two_pulses(*, magnitude: float, duration: float, delay: float) -> AxisSchedule:
     """Table 3's backward translation: −magnitude on [0, d), +magnitude on [d + δ, 2d + δ).
 
-    Example:
-        >>> two_pulses(magnitude=1.0, duration=0.3, delay=0.2).pulses
-        (Pulse(start=0.0, end=0.3, accel=-1.0), Pulse(start=0.5, end=0.8, accel=1.0))
+    Examples
+    --------
+    >>> two_pulses(magnitude=1.0, duration=0.3, delay=0.2).pulses
+    (Pulse(start=0.0, end=0.3, accel=-1.0), Pulse(start=0.5, end=0.8, accel=1.0))
+
     """
     if duration <= 0.0:
         return AxisSchedule()
@@ -83,9 +85,12 @@ def sensitivity(*, subject: Subject, bounds: Bounds, sweeps: Sequence[Sweep] = S
                 points: int = POINTS) -> list[SensitivityRow]:
     """Every sweep's NSh − Sh difference at ``points`` times in [0, Df] per setting.
 
-    Returns:
+    Returns
+    -------
+    list[SensitivityRow]
         Rows in sweep, value, time order; error_mm = (v+_NSh − v+_Sh)/ω in mm (> 0: NSh
         overestimates the upper edge).
+
     """
     omega = analytic.velocity_scale(subject=subject)
     rows = []
@@ -94,7 +99,7 @@ def sensitivity(*, subject: Subject, bounds: Bounds, sweeps: Sequence[Sweep] = S
             schedule, cn, df = sweep.setting(value)
             t = np.linspace(0.0, df, points)
             x = float(analytic.com_position(com_norm=cn, bounds=bounds))
-            kw = dict(subject=subject, bounds=bounds, schedule=schedule, t=t, x=x)
+            kw = {"subject": subject, "bounds": bounds, "schedule": schedule, "t": t, "x": x}
             nsh = analytic.boundaries(model="nsh", **kw).upper
             sh = analytic.boundaries(model="sh", **kw).upper
             err = (nsh - sh) / omega * 1000.0
@@ -115,7 +120,7 @@ class Summary(NamedTuple):
 
     @property
     def spread(self) -> float:
-        """max − min, mm: how much the difference varies over the perturbation."""
+        """Return max − min, mm: how much the difference varies over the perturbation."""
         return self.maximum - self.minimum
 
 

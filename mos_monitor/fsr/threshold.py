@@ -9,14 +9,14 @@ one linear program), which is the check that the two agree.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import NamedTuple, Optional, Sequence
 
-from ..model import AxisSchedule, Bounds, PendulumConstants, Subject
-from ..model import fsr as analytic
 from .ocp import ACCURATE, FsrSolver, Transcription
 from .parallel import Progress, run_all
+from ..model import AxisSchedule, Bounds, PendulumConstants, Subject
+from ..model import fsr as analytic
 
 #: Models of the threshold table (Hof's static BoS never predicts a step for a standing person).
 THRESHOLD_MODELS: tuple[str, ...] = ("nsh", "sh")
@@ -31,10 +31,15 @@ MAX_LPS = 12
 class SolverThreshold(NamedTuple):
     """The scale found by optimal control, and what it cost.
 
-    Attributes:
-        scale: the factor at which the solver's FSR edge at the state is zero.
-        edge_mm: that edge (velocity / Ω, mm) at ``scale``: how close the search came to 0.
-        lps: linear programs solved.
+    Attributes
+    ----------
+    scale
+        The factor at which the solver's FSR edge at the state is zero.
+    edge_mm
+        That edge (velocity / Ω, mm) at ``scale``: how close the search came to 0.
+    lps
+        Linear programs solved.
+
     """
 
     scale: float
@@ -45,17 +50,27 @@ class SolverThreshold(NamedTuple):
 def solver_threshold(*, subject: Subject, bounds: Bounds, schedule: AxisSchedule, model: str,
                      x: float, t: float, side: str, guess: float,
                      transcription: Transcription = ACCURATE) -> SolverThreshold:
-    """The scale s at which the optimal-control FSR edge at (x, v = 0, t) reaches zero.
+    """Return the scale s at which the optimal-control FSR edge at (x, v = 0, t) reaches zero.
 
-    Args:
-        subject, bounds, schedule, model: as for :class:`~mos_monitor.fsr.ocp.FsrSolver`.
-        x: CoM position, m.  t: trial time of the state, s.
-        side: ``"forward"`` (the upper edge v+ falls to 0) or ``"backward"`` (v− rises to 0).
-        guess: a starting scale (the analytic one); the search starts from 0 and ``guess``.
-        transcription: of the linear programs.
+    Parameters
+    ----------
+    subject, bounds, schedule, model
+        As for :class:`~mos_monitor.fsr.ocp.FsrSolver`.
+    x
+        CoM position, m.
+    t
+        Trial time of the state, s.
+    side
+        ``"forward"`` (the upper edge v+ falls to 0) or ``"backward"`` (v− rises to 0).
+    guess
+        A starting scale (the analytic one); the search starts from 0 and ``guess``.
+    transcription
+        Of the linear programs.
 
-    Returns:
-        :class:`SolverThreshold`.
+    Returns
+    -------
+    SolverThreshold
+
     """
     lp_side = "upper" if side == "forward" else "lower"
     omega = PendulumConstants.for_model(model, subject).omega
@@ -93,14 +108,23 @@ class ThresholdTask:
 class ThresholdRow(NamedTuple):
     """One line of the threshold table.
 
-    Attributes:
-        profile, axis, model: what it is for.
-        com_m: the CoM position standing still, m (platform frame, along the axis).
-        scale: the analytic threshold (``inf``: never; 0: already outside the FSR).
-        side: ``forward``/``backward`` (``left``/``right`` on the frontal axis), or ``""``.
-        t_s: the onset, s.
-        solver_scale: the optimal-control threshold, or NaN when not checked or not finite.
-        solver_lps: linear programs it took.
+    Attributes
+    ----------
+    profile, axis, model
+        What it is for.
+    com_m
+        The CoM position standing still, m (platform frame, along the axis).
+    scale
+        The analytic threshold (``inf``: never; 0: already outside the FSR).
+    side
+        ``forward``/``backward`` (``left``/``right`` on the frontal axis), or ``""``.
+    t_s
+        The onset, s.
+    solver_scale
+        The optimal-control threshold, or NaN when not checked or not finite.
+    solver_lps
+        Linear programs it took.
+
     """
 
     profile: str
@@ -140,5 +164,5 @@ def _threshold(task: ThresholdTask) -> ThresholdRow:
 
 def thresholds(*, tasks: Sequence[ThresholdTask], jobs: int = 1,
                progress: Optional[Progress] = None) -> list[ThresholdRow]:
-    """The threshold table: one row per task, in order (``progress`` counts tasks)."""
+    """Return the threshold table: one row per task, in order (``progress`` counts tasks)."""
     return run_all(_threshold, tasks, jobs=jobs, progress=progress)

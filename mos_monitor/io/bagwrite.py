@@ -32,9 +32,9 @@ What it guarantees:
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import secrets
 import shutil
-from pathlib import Path
 from types import TracebackType
 from typing import Any, Optional, Sequence
 
@@ -42,7 +42,7 @@ from rosbags.interfaces import (
     Connection, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime,
 )
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 __all__ = [
     "BagWriteError", "BagWriter", "OutputExistsError", "header", "make_qos", "time_msg",
@@ -71,7 +71,7 @@ class OutputExistsError(BagWriteError, FileExistsError):
 
 
 def typestore():
-    """The shared ROS 2 Jazzy typestore of rosbags (message classes in ``.types``)."""
+    """Return the shared ROS 2 Jazzy typestore of rosbags (message classes in ``.types``)."""
     global _TYPESTORE
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -93,7 +93,10 @@ def header(stamp_ns: int, frame_id: str = ""):
 
 
 def make_qos(*, reliable: bool = True, transient_local: bool = False, depth: int = 10) -> Qos:
-    """An offered QoS profile for the bag's metadata (what ``ros2 bag play`` publishes with)."""
+    """Return an offered QoS profile for the bag's metadata.
+
+    It is what ``ros2 bag play`` publishes with.
+    """
     return Qos(
         history=QosHistory.KEEP_LAST,
         depth=depth,
@@ -110,14 +113,22 @@ def make_qos(*, reliable: bool = True, transient_local: bool = False, depth: int
 class BagWriter:
     """Write one rosbag2 MCAP bag directory atomically.
 
-    Args:
-        path: the bag directory to create (its ``.mcap`` file is named after it).
-        force: replace an existing ``path`` (only once the new bag is complete).
-        compression: ``None`` (default) or ``"zstd"`` (MCAP chunk compression).
+    Parameters
+    ----------
+    path
+        The bag directory to create (its ``.mcap`` file is named after it).
+    force
+        Replace an existing ``path`` (only once the new bag is complete).
+    compression
+        ``None`` (default) or ``"zstd"`` (MCAP chunk compression).
 
-    Raises:
-        OutputExistsError: ``path`` exists and ``force`` is false.
-        BagWriteError: the parent directory cannot be created or written.
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+    BagWriteError
+        The parent directory cannot be created or written.
+
     """
 
     def __init__(
@@ -176,18 +187,24 @@ class BagWriter:
 
     @property
     def rosbags_writer(self) -> Optional[Writer]:
-        """The open rosbags ``Writer`` (None once closed), for writers that pack records
-        themselves (the replay's chunk packer); everything else should use :meth:`write`."""
+        """Return the open rosbags ``Writer`` (None once closed).
+
+        For writers that pack records themselves (the replay's chunk packer); everything else
+        should use :meth:`write`.
+        """
         return self._writer
 
     def connection_id(self, topic: str) -> int:
-        """The MCAP channel id of an added topic (KeyError if it was not added)."""
+        """Return the MCAP channel id of an added topic (KeyError if it was not added)."""
         return self._connections[topic].id
 
     # -- writing ------------------------------------------------------------------------------
 
     def set_custom_data(self, key: str, value: str) -> None:
-        """Record a string in the ``custom_data`` of ``metadata.yaml`` (e.g. the tool's options)."""
+        """Record a string in the ``custom_data`` of ``metadata.yaml``.
+
+        E.g. the tool's options.
+        """
         writer = self._require_open()
         if not isinstance(key, str) or not isinstance(value, str):
             raise BagWriteError("custom data keys and values must be strings")
@@ -199,11 +216,18 @@ class BagWriter:
     ) -> None:
         """Declare a topic. Adding the same topic with the same type again is a no-op.
 
-        Args:
-            topic: absolute topic name, e.g. ``/com``.
-            msgtype: ROS 2 type name, e.g. ``nav_msgs/msg/Odometry``.
-            qos: offered QoS profiles to record; default one reliable profile, volatile unless
-                ``transient_local`` is true.
+        Parameters
+        ----------
+        topic
+            Absolute topic name, e.g. ``/com``.
+        msgtype
+            ROS 2 type name, e.g. ``nav_msgs/msg/Odometry``.
+        qos
+            Offered QoS profiles to record; default one reliable profile, volatile unless
+            ``transient_local`` is true.
+        transient_local
+            Without ``qos``: offer a transient-local (latched) profile instead of a volatile one.
+
         """
         writer = self._require_open()
         if not topic.startswith("/"):
@@ -248,9 +272,12 @@ class BagWriter:
     def close(self) -> Path:
         """Finish the bag and move it into place; returns the final path.
 
-        Raises:
-            OutputExistsError: ``path`` appeared meanwhile and ``force`` is false (the new bag
-                is discarded).
+        Raises
+        ------
+        OutputExistsError
+            ``path`` appeared meanwhile and ``force`` is false (the new bag
+            is discarded).
+
         """
         writer = self._require_open()
         try:

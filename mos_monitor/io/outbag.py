@@ -3,22 +3,24 @@
 from __future__ import annotations
 
 import collections
-import struct
-import zlib
 from io import BytesIO
 from pathlib import Path
+import struct
 from typing import Optional, Sequence
+import zlib
 
 import numpy as np
 
 from . import cdr
-from ..pipeline.outputs import BOS_FRAME, OutMsg, bos_corners, encode
 from .atomic import OutputError
+from ..pipeline.outputs import bos_corners, BOS_FRAME, encode, OutMsg
 
 
 class _ChunkPacker:
-    """Builds MCAP chunks of fixed-size message records with numpy and hands them to the
-    rosbags MCAP storage writer that a BagWriter opened (its file, chunk list and counters).
+    """Builder of MCAP chunks of fixed-size message records, with numpy.
+
+    It hands them to the rosbags MCAP storage writer that a BagWriter opened (its file, chunk list
+    and counters).
 
     One sample = one record per output message, always the same bytes except the stamps and
     values, so a chunk of n samples is an (n × row) byte array: a template row broadcast,
@@ -101,16 +103,16 @@ class _ChunkPacker:
 
     @staticmethod
     def compatible(bag) -> bool:
-        """True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
+        """Return True if ``bag`` (a BagWriter) exposes the rosbags internals this packer uses."""
         writer = getattr(bag, "rosbags_writer", None)
         storage = getattr(writer, "storage", None)
         chunk = getattr(storage, "chunk", None)
         return (type(storage).__name__ == "McapWriter"
                 and all(hasattr(storage, a) for a in ("bio", "chunks", "channel_stats",
-                                                     "message_start_time", "message_end_time",
-                                                     "close_chunk", "compression", "compressor"))
+                                                      "message_start_time", "message_end_time",
+                                                      "close_chunk", "compression", "compressor"))
                 and all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time",
-                                                   "message_end_time"))
+                                                    "message_end_time"))
                 and all(hasattr(writer, a) for a in ("counts", "min_timestamp", "max_timestamp"))
                 and getattr(writer, "compression_mode", None) is not None
                 and getattr(writer.compression_mode, "name", "") in ("NONE", "STORAGE"))
@@ -243,8 +245,10 @@ class _ZeroVec:
 
 
 class OutputBag:
-    """The replay's output bag: a :class:`~mos_monitor.io.bagwrite.BagWriter` plus the fast
-    chunk packer (or, if the packer cannot attach, one ``write_raw`` per message)."""
+    """The replay's output bag: a :class:`~mos_monitor.io.bagwrite.BagWriter` and a chunk packer.
+
+    The fast chunk packer, or, if the packer cannot attach, one ``write_raw`` per message.
+    """
 
     def __init__(self, path: Path, *, force: bool, messages: list[OutMsg],
                  copy_topics: dict[str, str], fast: bool = True) -> None:
@@ -270,7 +274,7 @@ class OutputBag:
         self.fast = self.packer is not None
 
     def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
-        """A batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
+        """Add a batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
         if self.packer is not None:
             self.packer.add_batch(stamps, values)
             return

@@ -7,18 +7,18 @@ records with the ``mcap`` library. The record helpers here are shared with
 
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass, field
 import heapq
 import io
 import os
-import struct
-from collections import Counter
-from dataclasses import dataclass, field
 from pathlib import Path
+import struct
 from typing import BinaryIO, Iterator, Optional
 
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, McapRecord, Message, MessageIndex, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader, get_chunk_data_stream
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, StreamReader
 
 __all__ = ["ChannelInfo", "ChunkLoss", "Survey", "Unreadable", "read", "survey"]
 
@@ -34,19 +34,30 @@ class Unreadable(Exception):
 class ChunkLoss:
     """A chunk (or part of one) that could not be read.
 
-    Attributes:
-        file: the file's name.
-        offset: byte offset of the chunk record.
-        reason: why it could not be read.
-        start_ns, end_ns: the log times the chunk's header gives for its messages, or None
-            when the header is damaged too.
-        kept: messages of the chunk that were intact and are kept.
-        after_ns: the last log time read before the chunk (in file order), or None: where the
-            loss lies in time when the chunk's header does not say.
-        lost: per topic, the log times of the messages lost with the chunk, as the message
-            index records that follow the chunk list them; None when there are none to tell
-            (cut off, damaged, or a file written without message indexes). Then the chunk may
-            have held messages of any topic.
+    Attributes
+    ----------
+    file
+        The file's name.
+    offset
+        Byte offset of the chunk record.
+    reason
+        Why it could not be read.
+    start_ns
+        The first log time the chunk's header gives for its messages, ns, or None when the
+        header is damaged too.
+    end_ns
+        The last log time the chunk's header gives, ns, or None.
+    kept
+        Messages of the chunk that were intact and are kept.
+    after_ns
+        The last log time read before the chunk (in file order), ns, or None: where the loss
+        lies in time when the chunk's header does not say.
+    lost
+        Per topic, the log times (ns) of the messages lost with the chunk, as the message
+        index records that follow the chunk list them; None when there are none to tell (cut
+        off, damaged, or a file written without message indexes): then the chunk may have
+        held messages of any topic.
+
     """
 
     file: str
@@ -60,12 +71,14 @@ class ChunkLoss:
 
     @property
     def time_ns(self) -> Optional[int]:
-        """The earliest log time the lost messages can have (None: before any message)."""
+        """Return the earliest log time the lost messages can have, ns (None: unknown)."""
         return self.start_ns if self.start_ns is not None else self.after_ns
 
     def may_hold(self, topic: str) -> tuple[int, ...] | None:
-        """Log times of the lost messages on ``topic``; None if the chunk may hold an unknown
-        number of them (no message index tells)."""
+        """Return the log times of the lost messages on ``topic``, ns.
+
+        None if the chunk may have held an unknown number of them (no message index tells).
+        """
         if self.lost is None:
             return None
         return self.lost.get(topic, ())
@@ -89,7 +102,7 @@ class ChunkLoss:
 class ChannelInfo:
     """A channel as the data section declares it, with its schema's name as the message type."""
 
-    id: int
+    channel_id: int
     topic: str
     msgtype: str
     encoding: str
@@ -98,8 +111,11 @@ class ChannelInfo:
 def open_mcap(path: Path) -> tuple[BinaryIO, int, int, str]:
     """Open an MCAP file for reading: (file, size, offset of its first data record, profile).
 
-    Raises:
-        Unreadable: no such readable file, or not an MCAP with a header record.
+    Raises
+    ------
+    Unreadable
+        No such readable file, or not an MCAP with a header record.
+
     """
     try:
         f = open(path, "rb")
@@ -223,16 +239,26 @@ class _Segment:
 class Survey:
     """One front-to-back pass over an MCAP file (see :func:`survey`).
 
-    Attributes:
-        file: the file.
-        channels: the channels its data section declares, by id.
-        counts: readable messages per channel id.
-        span: first and last log time of the readable messages, or None.
-        losses: chunks (or parts of chunks) that could not be read.
-        problems: other irregularities, as text (e.g. messages on undeclared channels).
-        stopped_at: byte offset where reading stopped before the end of the data section, or
-            None if it reached the data-end record.
-        stop_reason: why it stopped there.
+    Attributes
+    ----------
+    file
+        The file.
+    channels
+        The channels its data section declares, by id.
+    counts
+        Readable messages per channel id.
+    span
+        First and last log time of the readable messages, or None.
+    losses
+        Chunks (or parts of chunks) that could not be read.
+    problems
+        Other irregularities, as text (e.g. messages on undeclared channels).
+    stopped_at
+        Byte offset where reading stopped before the end of the data section, or
+        None if it reached the data-end record.
+    stop_reason
+        Why it stopped there.
+
     """
 
     file: str
@@ -256,14 +282,21 @@ def survey(path: Path, name: Optional[str] = None,
     is reported and skipped (the messages of it that are intact are kept), and reading goes on
     with the next record.
 
-    Args:
-        path: the file.
-        name: the file's name in the survey's texts (default: ``path``).
-        known: channels as a checked summary declares them, for messages whose declaration in
-            the data section is lost (it was in a damaged chunk).
+    Parameters
+    ----------
+    path
+        The file.
+    name
+        The file's name in the survey's texts (default: ``path``).
+    known
+        Channels as a checked summary declares them, for messages whose declaration in
+        the data section is lost (it was in a damaged chunk).
 
-    Raises:
-        Unreadable: the file is not an MCAP with a header record.
+    Raises
+    ------
+    Unreadable
+        The file is not an MCAP with a header record.
+
     """
     f, size, pos, _ = open_mcap(path)
     out = Survey(name or str(path))
@@ -399,12 +432,18 @@ def read(path: Path, found: Survey, channels: set[int],
     In ascending log time over the chunks (equal times in file order); messages outside chunks
     in the order the file holds them.
 
-    Args:
-        path: the file.
-        found: its survey.
-        channels: channel ids to read.
-        after: (log time, n): leave out every message before that log time and the first ``n``
-            at it (to go on where another reader of the same file stopped).
+    Parameters
+    ----------
+    path
+        The file.
+    found
+        Its survey.
+    channels
+        Channel ids to read.
+    after
+        (log time, n): leave out every message before that log time and the first ``n``
+        at it (to go on where another reader of the same file stopped).
+
     """
     with open(path, "rb") as f:
         def chunk(seg: _Segment):

@@ -18,15 +18,15 @@ Two paths, same numbers (tested to 1e-12 m):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
 
 from .errors import ConfigurationError, require_finite
-from .perturbation import AXES, PerturbationProfile, STATIONARY, AxisSchedule
-from .subject import MODELS, PendulumConstants, Subject, all_constants
+from .perturbation import AXES, AxisSchedule, PerturbationProfile, STATIONARY
+from .subject import all_constants, MODELS, PendulumConstants, Subject
 
 
 @dataclass(frozen=True)
@@ -66,19 +66,25 @@ class AxisMarginArrays(NamedTuple):
     plus: np.ndarray
     minus: np.ndarray
 
+    # ξmin, beside plus and minus; public API, and an attribute does not shadow min()
     @property
-    def min(self) -> np.ndarray:
-        """ξmin = min(ξ+, ξ−), m."""
+    def min(self) -> np.ndarray:  # noqa: A003
+        """ξmin, the smaller of ξ+ and ξ−, m."""
         return np.minimum(self.plus, self.minus)
 
 
 def xcom(position: np.ndarray | float, velocity: np.ndarray | float, omega: float) -> np.ndarray:
     """Extrapolated CoM γ = x + v/Ω (Eq. 12), m.
 
-    Args:
-        position: CoM position relative to the platform, m.
-        velocity: CoM velocity relative to the platform, m/s.
-        omega: Ω of the model, 1/s.
+    Parameters
+    ----------
+    position
+        CoM position relative to the platform, m.
+    velocity
+        CoM velocity relative to the platform, m/s.
+    omega
+        Ω of the model, 1/s.
+
     """
     return np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) / omega
 
@@ -93,13 +99,21 @@ def axis_margins(
 ) -> AxisMarginArrays:
     """ξ+, ξ− and the pieces they are made of, for arrays of samples on one axis.
 
-    Args:
-        t: trial time of each sample, s (time zero = trigger).
-        position: CoM position relative to the platform, m.
-        velocity: CoM velocity relative to the platform, m/s.
-        bounds: static BoS bounds μmax/μmin, m.
-        schedule: planned platform acceleration on this axis.
-        constants: Ω and K of the model.
+    Parameters
+    ----------
+    t
+        Trial time of each sample, s (time zero = trigger).
+    position
+        CoM position relative to the platform, m.
+    velocity
+        CoM velocity relative to the platform, m/s.
+    bounds
+        Static BoS bounds μmax/μmin, m.
+    schedule
+        Planned platform acceleration on this axis.
+    constants
+        Ω and K of the model.
+
     """
     gamma = xcom(position, velocity, constants.omega)
     delta = schedule.compile(constants.omega, constants.gain).delta(t)
@@ -111,7 +125,7 @@ def axis_margins(
 def bos(
     t: np.ndarray | float, bounds: Bounds, schedule: AxisSchedule, constants: PendulumConstants
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The adjusted boundaries (μ'+, μ'−) at trial times ``t``, m."""
+    """Return the adjusted boundaries (μ'+, μ'−) at trial times ``t``, m."""
     delta = schedule.compile(constants.omega, constants.gain).delta(t)
     return bounds.upper + delta, bounds.lower + delta
 
@@ -135,7 +149,7 @@ class ModelMargins(NamedTuple):
 
     model: str
     axes: tuple[AxisMargin, ...]
-    min: float
+    min: float  # noqa: A003 -- ξmin, public API; a field does not shadow min()
 
 
 class MarginEvaluator:
@@ -144,13 +158,19 @@ class MarginEvaluator:
     Build one per (subject, bounds, profile); :meth:`with_profile` makes the one for the next
     trial. Both the live node and the replay call :meth:`evaluate` for every CoM sample.
 
-    Args:
-        subject: the person.
-        bounds: static bounds per enabled axis, e.g. ``{"sagittal": Bounds(0.2, -0.06)}``; the
-            order of ``axes`` (below) is the order of the results.
-        profile: the armed perturbation (default: nothing moves).
-        axes: enabled axes in output order; default: the keys of ``bounds`` in :data:`AXES`
-            order.
+    Parameters
+    ----------
+    subject
+        The person.
+    bounds
+        Static bounds per enabled axis, e.g. ``{"sagittal": Bounds(0.2, -0.06)}``; the
+        order of ``axes`` (below) is the order of the results.
+    profile
+        The armed perturbation (default: nothing moves).
+    axes
+        Enabled axes in output order; default: the keys of ``bounds`` in :data:`AXES`
+        order.
+
     """
 
     def __init__(
@@ -189,11 +209,14 @@ class MarginEvaluator:
         self._plan = tuple(plan)
 
     def with_profile(self, profile: PerturbationProfile) -> "MarginEvaluator":
-        """The same subject and bounds, another perturbation."""
+        """Return the same subject and bounds with another perturbation."""
         return MarginEvaluator(self.subject, self.bounds, profile, self.axes)
 
     def with_bounds(self, bounds: Mapping[str, Bounds]) -> "MarginEvaluator":
-        """The same subject and perturbation, other static bounds (e.g. from foot markers)."""
+        """Return the same subject and perturbation with other static bounds.
+
+        E.g. bounds from foot markers.
+        """
         return MarginEvaluator(self.subject, bounds, self.profile, self.axes)
 
     def evaluate(
@@ -204,11 +227,16 @@ class MarginEvaluator:
     ) -> tuple[ModelMargins, ...]:
         """Margins of every model in :data:`MODELS` order for one sample.
 
-        Args:
-            t_trial: time since the trial start, s; ``None`` when no trial is running (then
-                Δ = 0 and the BoS is static for every model).
-            positions: CoM position relative to the platform on each enabled axis, m.
-            velocities: CoM velocity relative to the platform on each enabled axis, m/s.
+        Parameters
+        ----------
+        t_trial
+            Time since the trial start, s; ``None`` when no trial is running (then
+            Δ = 0 and the BoS is static for every model).
+        positions
+            CoM position relative to the platform on each enabled axis, m.
+        velocities
+            CoM velocity relative to the platform on each enabled axis, m/s.
+
         """
         if len(positions) != len(self.axes) or len(velocities) != len(self.axes):
             raise ValueError(

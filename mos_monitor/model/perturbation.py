@@ -25,8 +25,8 @@ live node's per-sample callback.
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Iterable, Mapping, Optional, Sequence
 
 import numpy as np
@@ -101,7 +101,7 @@ class AxisSchedule:
 
     @property
     def is_empty(self) -> bool:
-        """True when the platform does not move on this axis."""
+        """Return True when the platform does not move on this axis."""
         return not self.pulses and self.waveform is None
 
     @property
@@ -121,7 +121,7 @@ class AxisSchedule:
         return max(ends) if ends else None
 
     def shifted(self, offset: float) -> "AxisSchedule":
-        """The same schedule, ``offset`` seconds later."""
+        """Return the same schedule, ``offset`` seconds later."""
         pulses = tuple(Pulse(p.start + offset, p.end + offset, p.accel) for p in self.pulses)
         waveform = None
         if self.waveform is not None:
@@ -131,7 +131,10 @@ class AxisSchedule:
         return AxisSchedule(pulses, waveform)
 
     def scaled(self, factor: float) -> "AxisSchedule":
-        """The same schedule with every acceleration multiplied by ``factor`` (timing unchanged)."""
+        """Return the same schedule with every acceleration multiplied by ``factor``.
+
+        The timing is unchanged.
+        """
         pulses = tuple(Pulse(p.start, p.end, p.accel * factor) for p in self.pulses)
         waveform = None
         if self.waveform is not None:
@@ -152,7 +155,7 @@ class AxisSchedule:
         return tuple(sorted(times))
 
     def accel(self, t: np.ndarray | float) -> np.ndarray:
-        """The planned platform acceleration ẍb(t), m/s², at trial times ``t`` (s)."""
+        """Return the planned platform acceleration ẍb(t), m/s², at trial times ``t`` (s)."""
         t = np.asarray(t, dtype=float)
         out = np.zeros_like(t)
         for p in self.pulses:
@@ -166,14 +169,20 @@ class AxisSchedule:
     def delta(self, t: np.ndarray | float, omega: float, gain: float) -> np.ndarray:
         """Δ(t), m, at trial times ``t`` (s), vectorized.
 
-        Args:
-            t: trial times, s (any shape).
-            omega: Ω of the model, 1/s.
-            gain: K of the model (0 for Hof gives Δ ≡ 0).
+        Parameters
+        ----------
+        t
+            Trial times, s (any shape).
+        omega
+            Ω of the model, 1/s.
+        gain
+            K of the model (0 for Hof gives Δ ≡ 0).
+
         """
         return self.compile(omega, gain).delta(t)
 
-    def compile(self, omega: float, gain: float) -> "CompiledSchedule":
+    # public API (AxisSchedule.compile, CompiledSchedule); a method does not shadow compile()
+    def compile(self, omega: float, gain: float) -> "CompiledSchedule":  # noqa: A003
         """Precompute what Δ(t) needs for one model's Ω and K."""
         return CompiledSchedule(self, omega, gain)
 
@@ -187,7 +196,7 @@ class PerturbationProfile:
     description: str = ""
 
     def axis(self, name: str) -> AxisSchedule:
-        """The schedule of axis ``name`` (an empty one if the profile does not move it)."""
+        """Return the schedule of axis ``name`` (an empty one if the profile does not move it)."""
         if name not in AXES:
             raise ConfigurationError("axis", f"unknown axis {name!r}; expected one of {AXES}")
         return self.axes.get(name, AxisSchedule())

@@ -97,15 +97,19 @@ def parse_profiles(data: Any) -> dict[str, PerturbationProfile]:
 def load_profiles(path: str | Path) -> dict[str, PerturbationProfile]:
     """Read and validate a profiles file.
 
-    Raises:
-        ConfigurationError: the file is missing, not YAML, or a field is invalid; the field
-            name starts with the file name.
+    Raises
+    ------
+    ConfigurationError
+        The file is missing, not YAML, or a field is invalid; the field
+        name starts with the file name.
+
     """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigurationError(str(path), f"cannot read the profiles file: {exc.strerror}") from None
+        raise ConfigurationError(str(path),
+                                 f"cannot read the profiles file: {exc.strerror}") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -12,14 +12,14 @@ its values are in that vector.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
+import struct
 from typing import Any, Callable, Sequence
 
-from ..io import cdr
-from ..model import MODELS
 from .monitor import AXIS_DIRECTIONS, MonitorSample
 from .settings import MonitorSettings
+from ..io import cdr
+from ..model import MODELS
 
 #: frame_id of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
 BOS_FRAME = "bos"
@@ -49,7 +49,7 @@ class Layout:
 
     @classmethod
     def of(cls, settings: MonitorSettings, detail: bool = False) -> "Layout":
-        """The layout for ``settings`` (its axes and primary model)."""
+        """Return the layout for ``settings`` (its axes and primary model)."""
         return cls(settings.axes, settings.primary, detail)
 
     @property
@@ -66,11 +66,11 @@ class Layout:
     def minus(self, model: int, axis: int) -> int:
         return self.plus(model, axis) + 1
 
-    def min(self, model: int) -> int:
+    def minimum(self, model: int) -> int:
         return model * self.block + 2 * self.na
 
     def step(self, model: int) -> int:
-        return self.min(model) + 1
+        return self.minimum(model) + 1
 
     def position(self, axis: int) -> int:
         return len(MODELS) * self.block + axis
@@ -90,10 +90,10 @@ class Layout:
     @property
     def size(self) -> int:
         return len(MODELS) * self.block + 5 * self.na + (3 * len(MODELS) * self.na
-                                                        if self.detail else 0)
+                                                         if self.detail else 0)
 
     def build(self, sample: MonitorSample) -> list:
-        """The vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
+        """Return the vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
         vec: list = []
         extend, append = vec.extend, vec.append
         for m, s in zip(sample.margins, sample.step):
@@ -121,7 +121,7 @@ class Layout:
                 up, down = AXIS_DIRECTIONS[axis]
                 cols.append((f"{m}_margin_{up}", self.plus(k, a), "%.17g"))
                 cols.append((f"{m}_margin_{down}", self.minus(k, a), "%.17g"))
-            cols.append((f"{m}_margin_min", self.min(k), "%.17g"))
+            cols.append((f"{m}_margin_min", self.minimum(k), "%.17g"))
             cols.append((f"{m}_step_predicted", self.step(k), "%d"))
         for a, axis in enumerate(self.axes):
             cols.append((f"com_pos_{axis}", self.position(a), "%.17g"))
@@ -141,8 +141,11 @@ class Layout:
                         + ["trial"]) + "\n"
 
     def csv_format(self) -> tuple[str, str, list[int]]:
-        """(row format with a trial time, row format without one, vector index of each
-        value column)."""
+        """Return the row formats with and without a trial time, and the value columns' indices.
+
+        As a tuple (row format with a trial time, row format without one, vector index of each
+        value column).
+        """
         cols = self.csv_columns()
         rest = ",".join(f for _, _, f in cols) + ",%d\n"
         return "%d,%.17g," + rest, "%d,%s," + rest, [i for _, i, _ in cols]
@@ -166,7 +169,10 @@ class OutMsg:
 
     @property
     def latched(self) -> bool:
-        """Published transient-local: the step flags, so a late subscriber sees the state."""
+        """Tell whether the topic is published transient-local.
+
+        The step flags are, so a late subscriber sees the state.
+        """
         return self.kind == "bool"
 
 
@@ -176,13 +182,20 @@ def _same(name: str) -> str:
 
 def output_messages(settings: MonitorSettings, layout: Layout,
                     topic: Callable[[str], str] = _same) -> list[OutMsg]:
-    """The node's publications for one sample, in publishing order (docs/node.md, "Outputs").
+    """Return the node's publications for one sample, in publishing order.
 
-    Args:
-        settings: which axes and models, and the static bounds of a disabled axis.
-        layout: the vector the values come from (its primary model fills ``~/``).
-        topic: resolves a name as the node writes it (``~/margin/min``) to the topic; by
-            default the names stay as written (the node's publishers resolve them).
+    See docs/node.md, "Outputs".
+
+    Parameters
+    ----------
+    settings
+        Which axes and models, and the static bounds of a disabled axis.
+    layout
+        The vector the values come from (its primary model fills ``~/``).
+    topic
+        Resolves a name as the node writes it (``~/margin/min``) to the topic; by
+        default the names stay as written (the node's publishers resolve them).
+
     """
     axes = layout.axes
     out: list[OutMsg] = []
@@ -192,7 +205,7 @@ def output_messages(settings: MonitorSettings, layout: Layout,
             up, down = AXIS_DIRECTIONS[axis]
             out.append(OutMsg(topic(f"{prefix}margin/{up}"), "f64", layout.plus(k, a)))
             out.append(OutMsg(topic(f"{prefix}margin/{down}"), "f64", layout.minus(k, a)))
-        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.min(k)))
+        out.append(OutMsg(topic(f"{prefix}margin/min"), "f64", layout.minimum(k)))
         out.append(OutMsg(topic(f"{prefix}step_predicted"), "bool", layout.step(k)))
 
     margins("~/", layout.primary)
@@ -219,8 +232,11 @@ def output_messages(settings: MonitorSettings, layout: Layout,
 
 
 def bos_corners(src: Sequence) -> list[tuple[Any, Any]]:
-    """The adjusted BoS rectangle's corners (x, y) from ``(forward, backward, left, right)``:
-    front-left, front-right, back-right, back-left (a closed outline for RViz/Foxglove)."""
+    """Return the adjusted BoS rectangle's corners (x, y).
+
+    From ``(forward, backward, left, right)``: front-left, front-right, back-right, back-left (a
+    closed outline for RViz/Foxglove).
+    """
     fwd, bwd, left, right = src
     return [(fwd, left), (fwd, right), (bwd, right), (bwd, left)]
 
@@ -229,8 +245,10 @@ _F64 = struct.Struct("<4sd")
 
 
 def encoder(msg: OutMsg) -> Callable[[int, Sequence], bytes]:
-    """A function ``(stamp_ns, vector) -> CDR bytes`` of ``msg`` (built once, called per
-    sample)."""
+    """Return a function ``(stamp_ns, vector) -> CDR bytes`` of ``msg``.
+
+    Built once, called per sample.
+    """
     src = msg.src
     if msg.kind == "f64":
         pack, enc = _F64.pack, cdr.ENCAPSULATION_LE

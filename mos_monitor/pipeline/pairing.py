@@ -1,10 +1,10 @@
 """The platform state at a CoM sample's own stamp: the platform stream's recent samples.
 
-The CoM and the platform come from independent drivers, so the platform sample that belongs
-to a CoM sample (the same stamp, or the two that bracket it) may arrive before or after it.
+The CoM and the platform come from independent drivers, so the platform sample that belongs to a
+CoM sample (the same stamp, or the two that bracket it) may arrive before or after it.
 :class:`PlatformTrack` holds the platform samples in stamp order and answers
-:meth:`PlatformTrack.state_at`; :class:`~mos_monitor.pipeline.monitor.Monitor` makes a CoM sample wait
-(bounded) until :meth:`PlatformTrack.covers` its stamp. No ROS import.
+:meth:`PlatformTrack.state_at`; :class:`~mos_monitor.pipeline.monitor.Monitor` makes a CoM sample
+wait (bounded) until :meth:`PlatformTrack.covers` its stamp. No ROS import.
 """
 
 from __future__ import annotations
@@ -23,12 +23,16 @@ MISSING, STALE = "platform_missing", "platform_stale"
 class PlatformTrack:
     """Platform samples (lab frame) in increasing stamp order, and the state between them.
 
-    Args:
-        timeout_ns: a CoM stamp further than this from the nearest platform sample gets no
-            state (:data:`STALE`); across a gap longer than twice this the platform is not
-            interpolated but extrapolated from the nearer side.
-        capacity: samples kept (the oldest go first). It must cover the CoM samples that may
-            still be waiting: at 1 kHz, 4096 samples are 4 s.
+    Parameters
+    ----------
+    timeout_ns
+        A CoM stamp further than this from the nearest platform sample gets no
+        state (:data:`STALE`); across a gap longer than twice this the platform is not
+        interpolated but extrapolated from the nearer side.
+    capacity
+        Samples kept (the oldest go first). It must cover the CoM samples that may
+        still be waiting: at 1 kHz, 4096 samples are 4 s.
+
     """
 
     __slots__ = ("timeout_ns", "capacity", "stamps", "positions", "velocities")
@@ -52,8 +56,10 @@ class PlatformTrack:
         return self.stamps[-1] if self.stamps else None
 
     def add(self, stamp_ns: int, position: Vector3, velocity: Vector3) -> None:
-        """Append a sample; its stamp must be greater than :attr:`newest_ns` (the caller
-        checks)."""
+        """Append a sample; its stamp must be greater than :attr:`newest_ns`.
+
+        The caller checks.
+        """
         stamps = self.stamps
         stamps.append(stamp_ns)
         self.positions.append(position)
@@ -64,14 +70,18 @@ class PlatformTrack:
             del self.velocities[:self.capacity]
 
     def covers(self, stamp_ns: int) -> bool:
-        """True once a sample at or after ``stamp_ns`` has arrived: the state at that stamp
-        can no longer change."""
+        """Return True once a sample at or after ``stamp_ns`` has arrived.
+
+        Then the state at that stamp can no longer change.
+        """
         return bool(self.stamps) and self.stamps[-1] >= stamp_ns
 
     def state_at(self, stamp_ns: int) -> tuple[Optional[Vector3], Optional[Vector3], str, str]:
         """Platform (position m, velocity m/s) at ``stamp_ns``.
 
-        Returns:
+        Returns
+        -------
+        tuple[Optional[Vector3], Optional[Vector3], str, str]
             ``(position, velocity, how, detail)``: ``how`` is :data:`EXACT` (a sample with that
             stamp), :data:`INTERPOLATED` (linearly, between the samples just before and just
             after), :data:`EXTRAPOLATED` (with the velocity of the nearest sample: no sample
@@ -79,6 +89,7 @@ class PlatformTrack:
             velocity are None and ``how`` is :data:`MISSING` (no sample at all) or
             :data:`STALE` (the nearest sample is further than the timeout), with ``detail``
             saying how far.
+
         """
         stamps = self.stamps
         if not stamps:

@@ -11,13 +11,13 @@ No ROS import here: the table is plain data.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
 
 from ..model import (
-    AXES, MODELS, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles,
+    AXES, Bounds, ConfigurationError, load_profiles, MODELS, PerturbationProfile, Subject,
 )
 
 NODE_NAME = "mos_monitor"
@@ -83,7 +83,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "static forward BoS bound mu_max (toe) in the platform frame, m along axes.forward",
               read_only=False, minimum=-2.0, maximum=2.0),
     ParamSpec("bos.backward", -0.06,
-              "static backward BoS bound mu_min (heel) in the platform frame, m along axes.forward",
+              "static backward BoS bound mu_min (heel) in the platform frame, "
+              "m along axes.forward",
               read_only=False, minimum=-2.0, maximum=2.0),
     ParamSpec("bos.left", 0.15,
               "static left BoS bound (lateral edge of the left foot) in the platform frame, m "
@@ -177,8 +178,11 @@ def default_values() -> dict[str, ParamValue]:
 def check_value(name: str, value: Any) -> ParamValue:
     """Validate one parameter value against its :class:`ParamSpec`, returning it coerced.
 
-    Raises:
-        ConfigurationError: unknown parameter, wrong type, out of range or not a choice.
+    Raises
+    ------
+    ConfigurationError
+        Unknown parameter, wrong type, out of range or not a choice.
+
     """
     spec = SPECS.get(name)
     if spec is None:
@@ -237,15 +241,25 @@ def package_config_dir() -> Path:
 class MonitorSettings:
     """Validated configuration of one monitor (live node or replay).
 
-    Attributes:
-        values: every parameter value, by name.
-        subject: the person.
-        axes: enabled axes in output order (``sagittal`` before ``frontal``).
-        bounds: static bounds per enabled axis, m.
-        lab_axes: for each axis of :data:`AXES`, (lab index 0/1/2, sign ±1).
-        profiles: every profile of the profiles file.
-        profile: the armed profile, or None.
-        primary: index of the primary model in :data:`MODELS`.
+    Attributes
+    ----------
+    values
+        Every parameter value, by name.
+    subject
+        The person.
+    axes
+        Enabled axes in output order (``sagittal`` before ``frontal``).
+    bounds
+        Static bounds per enabled axis, m.
+    lab_axes
+        For each axis of :data:`AXES`, (lab index 0/1/2, sign ±1).
+    profiles
+        Every profile of the profiles file.
+    profile
+        The armed profile, or None.
+    primary
+        Index of the primary model in :data:`MODELS`.
+
     """
 
     values: Mapping[str, ParamValue]
@@ -263,7 +277,7 @@ class MonitorSettings:
 
 
 def _optional(values: Mapping[str, Any], name: str) -> Optional[float]:
-    """A measurement that may be "not measured" (exactly -1)."""
+    """Return a measurement that may be "not measured" (exactly -1)."""
     value = float(values[name])
     if value == -1.0:
         return None
@@ -280,7 +294,7 @@ def parse_lab_axis(value: str) -> tuple[int, float]:
 
 
 def static_bounds(values: Mapping[str, Any]) -> dict[str, Bounds]:
-    """The ``bos.*`` parameters as :class:`Bounds` per axis (checked: upper > lower)."""
+    """Return the ``bos.*`` parameters as :class:`Bounds` per axis (checked: upper > lower)."""
     out = {}
     for axis, (upper, lower) in {"sagittal": ("bos.forward", "bos.backward"),
                                  "frontal": ("bos.left", "bos.right")}.items():
@@ -297,12 +311,18 @@ def build_settings(
 ) -> MonitorSettings:
     """Validate a full configuration: defaults, updated with ``overrides``.
 
-    Args:
-        overrides: parameter values by name (``use_sim_time`` is ignored here).
-        profiles: the perturbation profiles, if already loaded; else ``profiles_file`` is read.
+    Parameters
+    ----------
+    overrides
+        Parameter values by name (``use_sim_time`` is ignored here).
+    profiles
+        The perturbation profiles, if already loaded; else ``profiles_file`` is read.
 
-    Raises:
-        ConfigurationError: naming the parameter (or profiles-file field) that is wrong.
+    Raises
+    ------
+    ConfigurationError
+        Naming the parameter (or profiles-file field) that is wrong.
+
     """
     values = default_values()
     for name, value in (overrides or {}).items():

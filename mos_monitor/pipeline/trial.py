@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Optional
 
-from ..model import MODELS, ModelMargins
+from ..model import ModelMargins, MODELS
 from ..model.perturbation import PerturbationProfile
+
 
 class Debounce:
     """A flag that follows ``value`` only after ``n`` consecutive samples agree."""
@@ -55,15 +56,25 @@ class TrialState:
 class MonitorSample:
     """What one CoM sample gives.
 
-    Attributes:
-        stamp_ns: the CoM sample's stamp, ns.
-        t_trial: time since the trial start, s, or None before the first trigger (static BoS).
-        position: CoM position relative to the platform on each enabled axis, m.
-        velocity: CoM velocity relative to the platform on each enabled axis, m/s.
-        margins: one :class:`ModelMargins` per model, in :data:`MODELS` order.
-        step: the debounced step-predicted flag per model, in :data:`MODELS` order.
-        primary: index of the primary model.
-        trial: the trial the sample belongs to (the one in force when it arrived).
+    Attributes
+    ----------
+    stamp_ns
+        The CoM sample's stamp, ns.
+    t_trial
+        Time since the trial start, s, or None before the first trigger (static BoS).
+    position
+        CoM position relative to the platform on each enabled axis, m.
+    velocity
+        CoM velocity relative to the platform on each enabled axis, m/s.
+    margins
+        One :class:`ModelMargins` per model, in :data:`MODELS` order.
+    step
+        The debounced step-predicted flag per model, in :data:`MODELS` order.
+    primary
+        Index of the primary model.
+    trial
+        The trial the sample belongs to (the one in force when it arrived).
+
     """
 
     stamp_ns: int
@@ -81,7 +92,7 @@ class MonitorSample:
 
     @property
     def step_predicted(self) -> bool:
-        """The primary model's debounced flag."""
+        """Return the primary model's debounced flag."""
         return self.step[self.primary]
 
 
@@ -89,12 +100,18 @@ class MonitorSample:
 class OnsetWatch:
     """Waiting for the platform to move (``onset.source: platform``).
 
-    Attributes:
-        profile: the profile whose first movement is awaited.
-        offset_s: trial time at which its planned speed reaches the threshold, s.
-        axes: (lab index, sign) of the axes the profile moves.
-        ready: the platform has been seen at rest since watching began (a platform still
-            moving at the end of the previous trial does not start the next one).
+    Attributes
+    ----------
+    profile
+        The profile whose first movement is awaited.
+    offset_s
+        Trial time at which its planned speed reaches the threshold, s.
+    axes
+        (lab index, sign) of the axes the profile moves.
+    ready
+        The platform has been seen at rest since watching began (a platform still
+        moving at the end of the previous trial does not start the next one).
+
     """
 
     profile: PerturbationProfile
@@ -108,9 +125,13 @@ class LostTriggerCheck:
 
     Reported once per movement: until the speed falls below half the threshold.
 
-    Args:
-        threshold: platform speed that counts as movement, m/s (``trigger.motion_check``).
-        axes: (lab index, sign) of the enabled axes.
+    Parameters
+    ----------
+    threshold
+        Platform speed that counts as movement, m/s (``trigger.motion_check``).
+    axes
+        (lab index, sign) of the enabled axes.
+
     """
 
     def __init__(self, threshold: float, axes: list) -> None:
@@ -118,7 +139,10 @@ class LostTriggerCheck:
         self.moving = False
 
     def check(self, stamp_ns: int, vel: tuple, trial: TrialState) -> str:
-        """The fault detail if this platform sample starts an unexplained movement, else ''."""
+        """Return the fault detail if this platform sample starts an unexplained movement.
+
+        Else ''.
+        """
         speed = math.sqrt(sum(vel[i] * vel[i] for i, _ in self.axes))
         if self.moving:
             if speed < 0.5 * self.threshold:

@@ -2,25 +2,25 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
+import time
 from typing import Optional
 
-
-from ..io.bagread import BagError, open_bag
-from ..model import ConfigurationError
-from ..pipeline.monitor import FAULTS, Monitor
-from ..pipeline.outputs import POINT, POLYGON, Layout, output_messages
-from ..pipeline.settings import build_settings
-from .summary import TrialResult, format_table, write_csv
-from ..io.atomic import AtomicFile, OutputError
-from ..io.csvout import CsvSink
-from ..io.outbag import OutputBag
 from .constants import (
-    EXIT_OK, EXIT_OUTPUT, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_USAGE, HEADER, INPUT_TOPICS, InputError, ODOMETRY, SIM_STEP_TOPIC,
+    EXIT_OK, EXIT_OUTPUT, EXIT_SALVAGED, EXIT_UNUSABLE, EXIT_USAGE, HEADER, INPUT_TOPICS,
+    InputError, ODOMETRY, SIM_STEP_TOPIC,
 )
 from .run import _stream
+from .summary import format_table, TrialResult, write_csv
+from ..io.atomic import AtomicFile, OutputError
+from ..io.bagread import BagError, open_bag
+from ..io.csvout import CsvSink
+from ..io.outbag import OutputBag
+from ..model import ConfigurationError
+from ..pipeline.monitor import FAULTS, Monitor
+from ..pipeline.outputs import Layout, output_messages, POINT, POLYGON
+from ..pipeline.settings import build_settings
 
 
 @dataclass
@@ -58,7 +58,7 @@ class BagResult:
 
 
 def output_paths(out_dir: Path, stem: str, figure: bool) -> dict[str, Path]:
-    """The per-bag outputs (figures beyond the first trial are named at run time)."""
+    """Return the per-bag outputs (figures beyond the first trial are named at run time)."""
     paths = {"bag": out_dir / f"{stem}_mos", "csv": out_dir / f"{stem}.csv",
              "summary_csv": out_dir / f"{stem}_summary.csv",
              "summary_txt": out_dir / f"{stem}_summary.txt"}

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
-from ..model import MODELS
-from ..pipeline.outputs import Layout
-from ..pipeline.settings import MonitorSettings
 from .summary import TrialResult, TrialTracker
 from ..io.atomic import AtomicFile, OutputError
 from ..io.children import child_outcome, child_signals, failure, start_child
+from ..model import MODELS
+from ..pipeline.outputs import Layout
+from ..pipeline.settings import MonitorSettings
 
 
 class _Figure:
@@ -61,7 +60,7 @@ class _Figure:
 
 
 def _figure_child(conn, fig: "_Figure", path: Path, res: TrialResult, stem: str) -> None:
-    """A figure process: draws one figure into ``path``, says 'ok' or the error."""
+    """Run a figure process: draw one figure into ``path``, say 'ok' or the error."""
     child_signals()
     try:
         fig.render(path, res, stem)

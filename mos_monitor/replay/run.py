@@ -3,26 +3,26 @@
 from __future__ import annotations
 
 import collections
-import math
-import struct
 from dataclasses import dataclass
+import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Optional
+import struct
+from typing import Any, Optional, TYPE_CHECKING
 
 import numpy as np
 
+from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
+from .figure_output import _Figure, FigureOutput
+from .summary import format_table, TrialResult, TrialTracker, write_csv
 from ..io import cdr
-from ..model import MODELS
-from ..pipeline.monitor import Monitor
-from ..pipeline.outputs import Layout
-from ..pipeline.settings import MonitorSettings
-from .summary import TrialResult, TrialTracker, format_table, write_csv
 from ..io.atomic import AtomicFile
 from ..io.bagread import ChunkLoss
 from ..io.csvout import CsvSink
 from ..io.outbag import OutputBag
-from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
-from .figure_output import FigureOutput, _Figure
+from ..model import MODELS
+from ..pipeline.monitor import Monitor
+from ..pipeline.outputs import Layout
+from ..pipeline.settings import MonitorSettings
 
 if TYPE_CHECKING:
     from .bag import BagResult, Job
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
 def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: str,
             out: OutputBag, csv: "CsvSink", result: BagResult, writers: list) -> dict:
-    """The hot loop: every message, in order, through one Monitor."""
+    """Run the hot loop: every message, in order, through one Monitor."""
     run = _Run(job, settings, out, csv, writers)
     run.stream(bag, topics, step_topic)
     result.samples, result.computed = run.samples, run.computed
@@ -77,7 +77,7 @@ class _Run:
         self.layout = layout = Layout.of(settings, job.csv_detail)
         self.monitor = Monitor(settings, self._on_sample)
         self.primary = MODELS[settings.primary]
-        self.min_index = [layout.min(k) for k in range(len(MODELS))]
+        self.min_index = [layout.minimum(k) for k in range(len(MODELS))]
         self.step_index = [layout.step(k) for k in range(len(MODELS))]
         self.build = layout.build
         self.pack = struct.Struct(f"<{layout.size}d").pack  # the vector as float64 (flags 0/1)
@@ -107,8 +107,10 @@ class _Run:
     # -- trials ---------------------------------------------------------------------------------
 
     def _check_trial(self) -> None:
-        """Register the Monitor's current trial if it is new (after any call that may begin
-        one)."""
+        """Register the Monitor's current trial if it is new.
+
+        Called after any call that may begin one.
+        """
         trial = self.monitor.trial
         if trial is self.seen_trial:
             return
@@ -141,7 +143,10 @@ class _Run:
         self.open.append(_OpenTrial(trial, tracker, wants))
 
     def _figure_of(self, entry: _OpenTrial) -> Optional["_Figure"]:
-        """The trial's figure collector, made (from the recent samples) when first needed."""
+        """Return the trial's figure collector, made when first needed.
+
+        It is made from the recent samples.
+        """
         if entry.figure is None and entry.wants_figure:
             entry.figure = _Figure(entry.tracker, self.settings, self.layout, self.ring_com,
                                    self.ring_platform)
@@ -167,8 +172,11 @@ class _Run:
     # -- triggers in damaged parts of the recording ------------------------------------------
 
     def _losses(self, report, trigger_topic: str) -> None:
-        """Take in the chunks the reader lost since the last call: each trigger they held (or
-        may have held) is an event at its log time (see :meth:`_trigger_lost`)."""
+        """Take in the chunks the reader lost since the last call.
+
+        Each trigger they held (or may have held) becomes an event at its log time, applied
+        by :meth:`_trigger_lost` before the first message at or after that time.
+        """
         new = report.losses[self.losses_seen:]
         self.losses_seen = len(report.losses)
         for loss in new:
@@ -180,12 +188,13 @@ class _Run:
         self.lost_triggers.sort(key=lambda e: (e[0], e[1] is None))
 
     def _trigger_lost(self, stamp: Optional[int], loss: ChunkLoss) -> None:
-        """A trigger of the recording was lost at this point (``stamp`` its log time), or may
-        have been (``stamp`` None: the chunk's message index is lost too).
+        """End the trial in force: the recording's next trigger was lost with ``loss``.
 
-        The samples after it belong to no trial until the next trigger, never to the trial
-        before. A trigger known to be lost keeps its trial number, with a row that says so;
-        after a chunk that may have held triggers, the numbers of later trials are uncertain.
+        ``stamp`` is the lost trigger's log time, or None when the chunk's message index is
+        lost too and the chunk only may have held triggers. The samples after it belong to no
+        trial until the next trigger, never to the trial before. A trigger known to be lost
+        keeps its trial number, with a row that says so; after a chunk that may have held
+        triggers, the numbers of later trials are uncertain.
         """
         self.monitor.end_trial()
         self._check_trial()

@@ -18,7 +18,8 @@ import numpy as np
 from .defaults import (
     COM_NOISE_M, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SAMPLE_BAGS, TOPICS,
 )
-from .trial import SimulatedTrial, simulate_trial
+from .trial import simulate_trial, SimulatedTrial
+
 
 def _odometry(types, stamp_ns: int, child: str, pos: np.ndarray, vel: np.ndarray,
               pose_cov: np.ndarray, twist_cov: np.ndarray):
@@ -69,8 +70,11 @@ def write_trial_bag(
     varying order (``arrival_jitter`` of :func:`simulate_trial`), the trigger and the step a
     little after their stamps (:data:`EVENT_LOG_DELAY_S`).
 
-    Raises:
-        mos_monitor.io.bagwrite.OutputExistsError: ``path`` exists and ``force`` is false.
+    Raises
+    ------
+    mos_monitor.io.bagwrite.OutputExistsError
+        ``path`` exists and ``force`` is false.
+
     """
     from ..io.bagwrite import BagWriter, header
 
@@ -142,8 +146,10 @@ class TrialBag:
 
 
 def read_trial_bag(path: Union[str, Path]) -> TrialBag:
-    """Decode a bag written by :func:`write_trial_bag` (directory or bare ``.mcap``), every
-    message whole (read by :mod:`mos_monitor.io.bagread`, decoded by rosbags' typestore)."""
+    """Decode a bag written by :func:`write_trial_bag` (directory or bare ``.mcap``).
+
+    Every message whole: read by :mod:`mos_monitor.io.bagread`, decoded by rosbags' typestore.
+    """
     from ..io.bagread import open_bag
     from ..io.bagwrite import typestore
 
@@ -186,7 +192,7 @@ def read_trial_bag(path: Union[str, Path]) -> TrialBag:
 
 
 def sample_bag_trials(profiles=None) -> dict[str, SimulatedTrial]:
-    """The trials of the shipped sample bags (directory name → trial), all defaults."""
+    """Return the trials of the shipped sample bags (directory name → trial), all defaults."""
     return {name: simulate_trial(profile, seed=seed, profiles=profiles)
             for name, (profile, seed) in SAMPLE_BAGS.items()}
 

@@ -12,22 +12,25 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 from typing import Optional, Sequence
 
-from ..model import AXES, ConfigurationError, Subject, load_profiles
 from .bag import write_sample_bags, write_trial_bag
 from .defaults import (
-    ARRIVAL_JITTER_S, DEFAULT_HEIGHT, DEFAULT_MASS, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, SAMPLE_BAGS, TORQUE_MODELS, VELOCITY_FILTERS, default_profiles_path,
+    ARRIVAL_JITTER_S, DEFAULT_HEIGHT, DEFAULT_MASS, default_profiles_path, DEFAULT_RATE_HZ,
+    DEFAULT_TAIL_S, SAMPLE_BAGS, TORQUE_MODELS, VELOCITY_FILTERS,
 )
 from .trial import perturbed_axes, simulate_session
+from ..model import AXES, ConfigurationError, load_profiles, Subject
+
 
 class _UsageError(Exception):
     pass
 
 
 class _Parser(argparse.ArgumentParser):
+
     def error(self, message: str) -> None:  # never exit from inside parse_args
         raise _UsageError(message)
 
@@ -85,8 +88,6 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the profiles and exit")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     return p
-
-
 
 
 def describe(trial) -> str:

@@ -21,29 +21,40 @@ docs/simulator.md explains the choices and their consequences for the margins.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from .defaults import default_subject, SIM_DT, TORQUE_MODELS
 from ..model import AxisSchedule, Bounds, ConfigurationError, G, Subject
-from .defaults import SIM_DT, TORQUE_MODELS, default_subject
+
 
 @dataclass(frozen=True)
 class ControllerParams:
     """The balance controller of the simulated person.
 
-    Attributes:
-        delay: neural delay of the feedback, s.
-        kp: position gain, dimensionless: CoP shift per CoM shift (must exceed 1 for stability).
-        kd: velocity gain, s: CoP shift per CoM velocity.
-        activation: time constant of the CoP (muscle activation) lag, s.
-        reference: quiet-stance CoM position relative to the ankle per axis, m.
-        cop_noise: standard deviation of the coloured noise on the CoP command, m.
-        cop_noise_tau: correlation time of that noise, s.
-        cop_rate_limit: fastest CoP movement, m/s (the rate at which ankle torque can be
-            built up); it slows the response to a sudden perturbation but not quiet sway.
+    Attributes
+    ----------
+    delay
+        Neural delay of the feedback, s.
+    kp
+        Position gain, dimensionless: CoP shift per CoM shift (must exceed 1 for stability).
+    kd
+        Velocity gain, s: CoP shift per CoM velocity.
+    activation
+        Time constant of the CoP (muscle activation) lag, s.
+    reference
+        quiet-stance CoM position relative to the ankle per axis, m.
+    cop_noise
+        Standard deviation of the coloured noise on the CoP command, m.
+    cop_noise_tau
+        Correlation time of that noise, s.
+    cop_rate_limit
+        Fastest CoP movement, m/s (the rate at which ankle torque can be
+        built up); it slows the response to a sudden perturbation but not quiet sway.
+
     """
 
     delay: float = 0.15
@@ -62,15 +73,22 @@ class ControllerParams:
 class SteppingParams:
     """When and how the simulated person steps.
 
-    Attributes:
-        enabled: False keeps the feet in place whatever happens (the person may fall).
-        reaction: unrecoverable state → foot-off (step onset), s.
-        swing: foot-off → foot contact, s.
-        min_length, max_length: limits of the step length, m. Within them the stepping foot
-            is placed so that the extrapolated CoM (x + v/ω relative to the platform, at foot
-            contact) lies over the middle of the new foot (Hof 2008: foot placement follows the
-            XcoM); the swing adapts on line.
-        fall_angle: |θ| beyond which the person has fallen; the simulation freezes the body, rad.
+    Attributes
+    ----------
+    enabled
+        False keeps the feet in place whatever happens (the person may fall).
+    reaction
+        Unrecoverable state → foot-off (step onset), s.
+    swing
+        foot-off → foot contact, s.
+    min_length, max_length
+        Limits of the step length, m. Within them the stepping foot
+        is placed so that the extrapolated CoM (x + v/ω relative to the platform, at foot
+        contact) lies over the middle of the new foot (Hof 2008: foot placement follows the
+        XcoM); the swing adapts on line.
+    fall_angle
+        |θ| beyond which the person has fallen; the simulation freezes the body, rad.
+
     """
 
     enabled: bool = True
@@ -79,7 +97,6 @@ class SteppingParams:
     min_length: float = 0.15
     max_length: float = 0.80
     fall_angle: float = 1.0
-
 
 
 class _Pendulum:
@@ -120,7 +137,7 @@ class _Pendulum:
                 dth + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
 
     def equilibrium_cop(self, th: float) -> float:
-        """The CoP that holds the pendulum still at θ on a still platform."""
+        """Return the CoP that holds the pendulum still at θ on a still platform."""
         if not self.shear:
             return self.ell * math.sin(th)
         return self.ell * math.sin(th) / (1.0 + self.r)
@@ -136,7 +153,7 @@ def open_loop_response(
     subject: Optional[Subject] = None,
     torque_model: str = "shear",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The simulator's nonlinear pendulum with the CoP held at ``cop`` (no controller).
+    """Return the simulator's nonlinear pendulum with the CoP held at ``cop`` (no controller).
 
     Starting at trial time ``t[0]`` from CoM position ``x0`` (m) and velocity ``v0`` (m/s)
     relative to the ankle, on a platform following ``schedule``; returns the CoM position and
@@ -179,7 +196,14 @@ def _recoverable(
     pend: _Pendulum, th: float, dth: float, k0: int, direction: int, cop_limit: float,
     accel: np.ndarray, k_end: int, sim_dt: float, stride: int = 5, horizon: float = 4.0,
 ) -> bool:
-    """Can the ankle strategy still stop a fall in ``direction`` from (θ, θ̇) at step ``k0``?
+    """Tell whether the ankle strategy can still stop a fall in ``direction`` from (θ, θ̇).
+
+    (θ, θ̇) is the state at step ``k0``.
+
+    The CoP (relative to the pivot) is held at ``cop_limit``, the boundary in the fall direction,
+    and the platform follows ``accel`` (per simulation step) from ``k0`` on. Recoverable when, once
+    the platform has stopped accelerating (step ``k_end``), the CoM moves back from the boundary or
+    has not passed the balance point of the held CoP.
 
     The CoP (relative to the pivot) is held at ``cop_limit``, the boundary in the fall direction,
     and the platform follows ``accel`` (per simulation step) from ``k0`` on. Recoverable when,

@@ -12,18 +12,22 @@ prediction is checked against). Reproducible: everything random comes from
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-from ..model import AXES, Bounds, ConfigurationError, PerturbationProfile, Subject, load_profiles
 from .defaults import (
-    ARRIVAL_JITTER_S, COM_NOISE_M, DEFAULT_LEAD_S, DEFAULT_RATE_HZ, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS, LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS, TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, WARMUP_S, default_bounds, default_profiles_path, default_subject,
+    ARRIVAL_JITTER_S, COM_NOISE_M, default_bounds, DEFAULT_LEAD_S, default_profiles_path,
+    DEFAULT_RATE_HZ, default_subject, DEFAULT_TAIL_S, EVENT_LOG_DELAY_S, LAB_AXIS,
+    LAB_PLATFORM_ORIGIN, PLATFORM_POS_NOISE_M, PLATFORM_VEL_NOISE_MPS, SIM_DT, TORQUE_MODELS,
+    TRIGGER_STAMP_NS, VELOCITY_CUTOFF_HZ, VELOCITY_FILTERS, WARMUP_S,
 )
-from .dynamics import ControllerParams, SteppingParams, _simulate_axis
+from .dynamics import _simulate_axis, ControllerParams, SteppingParams
+from ..model import AXES, Bounds, ConfigurationError, load_profiles, PerturbationProfile, Subject
+
 
 @dataclass
 class SimulatedTrial:
@@ -33,36 +37,61 @@ class SimulatedTrial:
     Per-axis truth arrays have columns in :data:`~mos_monitor.model.AXES` order
     (sagittal, frontal), in the platform frame.
 
-    Attributes:
-        profile: the perturbation that was simulated (after any ``axis`` remapping).
-        profile_name: the name of the profile; the ``trial_start`` frame_id.
-        trigger_frame_id: what ``/trial_start`` carries as frame_id (the profile name, or ""
-            when the schedule was moved to another axis and no longer matches the named one).
-        seed, trial_index: where the randomness came from.
-        subject, bounds: the person and the static foot bounds used.
-        t: trial time of each sample, s (0 = trigger).
-        stamps_ns: epoch stamp of each sample, ns (int64).
-        trigger_ns: epoch stamp of the trigger, ns.
-        com_position, com_velocity: measured CoM in the lab frame (noisy / filtered), (n, 3).
-        platform_position, platform_velocity: measured platform origin, lab frame, (n, 3).
-        true_com_position, true_com_velocity: CoM relative to the platform origin, exact, (n, 2).
-        true_platform_position, true_platform_velocity: exact platform displacement from its
-            start and velocity, (n, 2).
-        platform_accel: the platform acceleration actually applied, (n, 2).
-        cop: true centre of pressure in the platform frame, (n, 2).
-        platform_stamps_ns: stamps of the ``/platform`` stream, ns (int64, m): the mocap's
-            ``stamps_ns`` unless the platform has its own rate or phase.
-        platform_stream_position, platform_stream_velocity: what ``/platform`` carries (lab
-            frame, noisy), (m, 3); equal to ``platform_position``/``platform_velocity`` when
-            the platform stream is on the mocap's ticks.
-        com_log_ns, platform_log_ns: when each message was logged (received), ns; after its
-            stamp by up to ``arrival_jitter``.
-        trigger_log_ns: when the trigger was logged, ns.
-        step_onset_s, step_onset_ns: foot-off of the step (trial time, epoch ns), or None.
-        step_axis, step_direction: the axis and sign (+1 forward/left) of the step, or None.
-        step_decision_s: when the state became unrecoverable, s, or None.
-        foot_contact_s: when the stepping foot landed, s, or None.
-        fell: the body passed ``fall_angle`` (should not happen with stepping enabled).
+    Attributes
+    ----------
+    profile
+        The perturbation that was simulated (after any ``axis`` remapping).
+    profile_name
+        The name of the profile; the ``trial_start`` frame_id.
+    trigger_frame_id
+        What ``/trial_start`` carries as frame_id (the profile name, or ""
+        when the schedule was moved to another axis and no longer matches the named one).
+    seed, trial_index
+        Where the randomness came from.
+    subject, bounds
+        The person and the static foot bounds used.
+    t
+        Trial time of each sample, s (0 = trigger).
+    stamps_ns
+        Epoch stamp of each sample, ns (int64).
+    trigger_ns
+        Epoch stamp of the trigger, ns.
+    com_position, com_velocity
+        Measured CoM in the lab frame (noisy / filtered), (n, 3).
+    platform_position, platform_velocity
+        Measured platform origin, lab frame, (n, 3).
+    true_com_position, true_com_velocity
+        CoM relative to the platform origin, exact, (n, 2).
+    true_platform_position, true_platform_velocity
+        Exact platform displacement from its
+        start and velocity, (n, 2).
+    platform_accel
+        The platform acceleration actually applied, (n, 2).
+    cop
+        True centre of pressure in the platform frame, (n, 2).
+    platform_stamps_ns
+        Stamps of the ``/platform`` stream, ns (int64, m): the mocap's
+        ``stamps_ns`` unless the platform has its own rate or phase.
+    platform_stream_position, platform_stream_velocity
+        What ``/platform`` carries (lab
+        frame, noisy), (m, 3); equal to ``platform_position``/``platform_velocity`` when
+        the platform stream is on the mocap's ticks.
+    com_log_ns, platform_log_ns
+        When each message was logged (received), ns; after its
+        stamp by up to ``arrival_jitter``.
+    trigger_log_ns
+        When the trigger was logged, ns.
+    step_onset_s, step_onset_ns
+        foot-off of the step (trial time, epoch ns), or None.
+    step_axis, step_direction
+        The axis and sign (+1 forward/left) of the step, or None.
+    step_decision_s
+        When the state became unrecoverable, s, or None.
+    foot_contact_s
+        When the stepping foot landed, s, or None.
+    fell
+        The body passed ``fall_angle`` (should not happen with stepping enabled).
+
     """
 
     profile: PerturbationProfile
@@ -111,12 +140,13 @@ class SimulatedTrial:
         return self.step_onset_s is not None
 
     def measured_relative(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
-        """Measured CoM position and velocity relative to the platform on ``axis`` (m, m/s),
-        as the live node computes them (CoM minus platform, lab axis of ``axis``)."""
+        """Return measured CoM position and velocity relative to the platform on ``axis`` (m, m/s).
+
+        As the live node computes them (CoM minus platform, lab axis of ``axis``).
+        """
         k = LAB_AXIS[axis]
         return (self.com_position[:, k] - self.platform_position[:, k],
                 self.com_velocity[:, k] - self.platform_velocity[:, k])
-
 
 
 # A whole trial.
@@ -139,8 +169,12 @@ def _resolve_profile(
     return table[profile]
 
 
-def _apply_axis(profile: PerturbationProfile, axis: Optional[str]) -> tuple[PerturbationProfile, bool]:
-    """The profile to simulate when ``axis`` is requested; True if it is the named profile."""
+def _apply_axis(profile: PerturbationProfile,
+                axis: Optional[str]) -> tuple[PerturbationProfile, bool]:
+    """Return the profile to simulate when ``axis`` is requested.
+
+    And True if it is the named profile.
+    """
     if axis is None:
         return profile, True
     if axis not in AXES:
@@ -166,7 +200,10 @@ def _rate_steps(rate_hz: float) -> int:
 
 
 def _lowpass_velocity(pos: np.ndarray, rate_hz: float, kind: str) -> np.ndarray:
-    """CoM velocity from noisy positions: 2nd-order Butterworth at 6 Hz on the derivative."""
+    """Return the CoM velocity from noisy positions.
+
+    A 2nd-order Butterworth at 6 Hz on the derivative.
+    """
     from scipy import signal
 
     b, a = signal.butter(2, VELOCITY_CUTOFF_HZ / (0.5 * rate_hz))
@@ -213,36 +250,62 @@ def simulate_trial(
 ) -> SimulatedTrial:
     """Simulate one perturbation trial (pure function of its arguments).
 
-    Args:
-        profile: a profile name from ``profiles`` (default: config/perturbations.yaml) or a
-            :class:`PerturbationProfile`.
-        seed: seed of all randomness (process noise, measurement noise); >= 0.
-        trial_index: index within a session; mixed into the seed.
-        subject: the person (default 1.75 m, 70 kg, Winter's tables).
-        bounds: static foot bounds per axis (default toe 0.20, heel −0.06, edges ±0.15 m).
-        profiles: profiles file or mapping used to resolve a profile name.
-        axis: simulate the perturbation on this axis (default: the axes the profile moves).
-            A profile that moves only the other axis is moved over; then the trial_start
-            frame_id is "" because the named profile no longer describes the trial.
-        rate_hz: motion-capture rate (a whole number of 1 ms steps per sample).
-        lead: recording before the trigger, s.
-        tail: recording after the profile's last acceleration, s.
-        duration: recording after the trigger, s (overrides ``tail``).
-        controller, stepping: the person's balance behaviour (defaults: see the classes).
-        torque_model: ``"shear"`` (exact foot moment balance) or ``"no_shear"`` (Eq. 3).
-        velocity_filter: ``"causal"`` or ``"zero_phase"`` (see the module docstring).
-        com_noise: CoM position noise, m; platform_noise: (position m, velocity m/s).
-        trigger_ns: epoch stamp of the trigger, ns.
-        lab_origin: lab position of the platform origin at the start, m.
-        platform_rate_hz: rate of the ``/platform`` stream, Hz (default: the mocap's, on the
-            same ticks). Any rate: the platform kinematics are exact at any instant.
-        platform_phase: offset of the platform's ticks from the mocap's, s (e.g. 0.00037:
-            the two drivers' stamps never coincide).
-        arrival_jitter: each CoM and platform message is logged up to this long after its
-            stamp, s (0: every message at its stamp, platform before CoM).
+    Parameters
+    ----------
+    profile
+        A profile name from ``profiles`` (default: config/perturbations.yaml) or a
+        :class:`PerturbationProfile`.
+    seed
+        Seed of all randomness (process noise, measurement noise); >= 0.
+    trial_index
+        Index within a session; mixed into the seed.
+    subject
+        The person (default 1.75 m, 70 kg, Winter's tables).
+    bounds
+        Static foot bounds per axis (default toe 0.20, heel −0.06, edges ±0.15 m).
+    profiles
+        Profiles file or mapping used to resolve a profile name.
+    axis
+        Simulate the perturbation on this axis (default: the axes the profile moves).
+        A profile that moves only the other axis is moved over; then the trial_start
+        frame_id is "" because the named profile no longer describes the trial.
+    rate_hz
+        motion-capture rate (a whole number of 1 ms steps per sample).
+    lead
+        Recording before the trigger, s.
+    tail
+        Recording after the profile's last acceleration, s.
+    duration
+        Recording after the trigger, s (overrides ``tail``).
+    controller, stepping
+        The person's balance behaviour (defaults: see the classes).
+    torque_model
+        ``"shear"`` (exact foot moment balance) or ``"no_shear"`` (Eq. 3).
+    velocity_filter
+        ``"causal"`` or ``"zero_phase"`` (see the module docstring).
+    com_noise
+        CoM position noise, m.
+    platform_noise
+        Platform noise: (position m, velocity m/s).
+    trigger_ns
+        Epoch stamp of the trigger, ns.
+    lab_origin
+        Lab position of the platform origin at the start, m.
+    platform_rate_hz
+        Rate of the ``/platform`` stream, Hz (default: the mocap's, on the
+        same ticks). Any rate: the platform kinematics are exact at any instant.
+    platform_phase
+        Offset of the platform's ticks from the mocap's, s (e.g. 0.00037:
+        the two drivers' stamps never coincide).
+    arrival_jitter
+        Each CoM and platform message is logged up to this long after its
+        stamp, s (0: every message at its stamp, platform before CoM).
 
-    Raises:
-        ConfigurationError: an unknown profile, axis, model or filter, or a bad number.
+    Raises
+    ------
+    ConfigurationError
+        An unknown profile, axis, model or filter, or a bad number.
+
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigurationError("seed", f"must be a non-negative integer, got {seed!r}")
@@ -391,8 +454,11 @@ def simulate_trial(
 
 
 def _platform_at(accel: np.ndarray, offset_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact platform displacement and velocity on one axis at ``offset_ns`` after the first
-    simulation step, for the per-step constant accelerations ``accel`` (m/s², one per step)."""
+    """Return exact platform displacement and velocity on one axis at ``offset_ns``.
+
+    ``offset_ns`` is after the first simulation step, for the per-step constant accelerations
+    ``accel`` (m/s², one per step).
+    """
     dt = SIM_DT
     v_steps = np.concatenate(([0.0], np.cumsum(accel) * dt))
     x_steps = np.concatenate(([0.0], np.cumsum(v_steps[:-1] * dt + 0.5 * accel * dt * dt)))
@@ -427,13 +493,14 @@ def simulate_session(
                                lab_origin=tuple(origin), **kwargs)
         trials.append(trial)
         period_ns = int(trial.stamps_ns[1] - trial.stamps_ns[0]) if trial.n > 1 else 10_000_000
-        trigger = int(trial.stamps_ns[-1]) + period_ns + (trial.trigger_ns - int(trial.stamps_ns[0]))
+        trigger = (int(trial.stamps_ns[-1]) + period_ns
+                   + (trial.trigger_ns - int(trial.stamps_ns[0])))
         origin = origin.copy()
         origin[:2] += trial.true_platform_position[-1]
     return trials
 
 
 def perturbed_axes(profile: PerturbationProfile) -> tuple[str, ...]:
-    """The axes a profile moves (sagittal if it moves none)."""
+    """Return the axes a profile moves (sagittal if it moves none)."""
     axes = tuple(a for a in AXES if not profile.axis(a).is_empty)
     return axes or ("sagittal",)
