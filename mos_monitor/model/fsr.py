@@ -73,9 +73,6 @@ class StepThreshold(NamedTuple):
 def com_position(*, com_norm: np.ndarray | float, bounds: Bounds) -> np.ndarray:
     """Return the CoM position x (m) from the paper's normalized position (μmax − x)/ℓ_BoS.
 
-    Parameters ---------- com_norm Normalized CoM position; 0 at the anterior bound μmax, 1 at
-    μmin, > 1 behind. bounds Static BoS bounds, m.
-
     Parameters
     ----------
     com_norm

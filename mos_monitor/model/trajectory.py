@@ -35,11 +35,6 @@ def com_trajectory(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the CoM position (m) and velocity (m/s) relative to the platform at ``t >= t0``.
 
-    Parameters ---------- t Trial times, s (each >= t0). x0, v0 CoM position (m) and velocity (m/s)
-    at ``t0`` relative to the platform. t0 The initial time, s. mu The fixed CoP position, m.
-    schedule The platform acceleration; pulses only (a waveform raises ``ValueError``). omega Ω,
-    1/s. gain K.
-
     Parameters
     ----------
     t

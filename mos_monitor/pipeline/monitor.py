@@ -29,10 +29,6 @@ MAX_WAITING = 1000
 def _finite(*vectors: Vector3) -> bool:
     """Return True if every component is finite.
 
-    One ``isfinite`` of the sum: NaN and ±inf propagate through a sum, so the sum is finite exactly
-    when every term is — unless the terms are so large (> 1e307 m) that the sum overflows, and such
-    a sample is garbage anyway. This runs twice per CoM sample.
-
     One ``isfinite`` of the sum: NaN and ±inf propagate through a sum, so the sum is finite
     exactly when every term is — unless the terms are so large (> 1e307 m) that the sum
     overflows, and such a sample is garbage anyway. This runs twice per CoM sample.
@@ -318,9 +314,6 @@ class Monitor:
     def on_trial_start(self, stamp_ns: int, profile_name: str = "",
                        recv_ns: Optional[int] = None) -> bool:
         """Take the trigger: ``stamp_ns`` is time zero; a non-empty name arms that profile first.
-
-        With ``onset.source: platform`` the trigger only arms (and starts watching for the
-        platform's movement); time zero comes from the detected onset.
 
         With ``onset.source: platform`` the trigger only arms (and starts watching for the
         platform's movement); time zero comes from the detected onset.

@@ -52,10 +52,6 @@ def input_qos(reliable: bool) -> QoSProfile:
     """Return the QoS of the com and platform subscriptions.
 
     Sensor data (best effort, volatile) unless ``reliable``; keep-last 100 rather than the
-    sensor-data profile's 5, so that a short stall of the process (a loaded 2-core lab PC) at a 1
-    kHz input rate queues samples instead of dropping them. The depth costs no latency.
-
-    Sensor data (best effort, volatile) unless ``reliable``; keep-last 100 rather than the
     sensor-data profile's 5, so that a short stall of the process (a loaded 2-core lab PC) at a
     1 kHz input rate queues samples instead of dropping them. The depth costs no latency.
     """

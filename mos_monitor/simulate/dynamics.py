@@ -201,11 +201,6 @@ def _recoverable(
     (θ, θ̇) is the state at step ``k0``.
 
     The CoP (relative to the pivot) is held at ``cop_limit``, the boundary in the fall direction,
-    and the platform follows ``accel`` (per simulation step) from ``k0`` on. Recoverable when, once
-    the platform has stopped accelerating (step ``k_end``), the CoM moves back from the boundary or
-    has not passed the balance point of the held CoP.
-
-    The CoP (relative to the pivot) is held at ``cop_limit``, the boundary in the fall direction,
     and the platform follows ``accel`` (per simulation step) from ``k0`` on. Recoverable when,
     once the platform has stopped accelerating (step ``k_end``), the CoM moves back from the
     boundary or has not passed the balance point of the held CoP.
