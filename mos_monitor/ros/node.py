@@ -18,8 +18,6 @@ import time
 from typing import Any, Callable, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PolygonStamped
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
@@ -29,16 +27,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
 )
-from std_msgs.msg import Bool, Float64, Header
 
 from . import rosconfig
 from .executor import DEFAULT_EXECUTOR, EXECUTORS, spin_until_stopped, StopFlag
+from .publications import MESSAGE_CLASSES, Publications
 from ..io import cdr
 from ..model import ConfigurationError, MODELS
 from ..pipeline.diagnostics import BENIGN_FAULTS
 from ..pipeline.diagnostics import DiagnosticsReporter, StatusRecord
 from ..pipeline.monitor import FAULTS, Monitor, MonitorSample
-from ..pipeline.outputs import BOOL, encoder, FLOAT64, Layout, output_messages, POINT, POLYGON
+from ..pipeline.outputs import POINT
 from ..pipeline.settings import (
     build_settings, check_value, MonitorSettings, NODE_NAME, SPECS, static_bounds,
 )
@@ -80,77 +78,8 @@ INPUTS = {"com": ("com", "nav_msgs/msg/Odometry"),
           "platform": ("platform", "nav_msgs/msg/Odometry"),
           "trial_start": ("trial_start", "std_msgs/msg/Header"),
           "bos_markers": ("bos_markers", "geometry_msgs/msg/PolygonStamped")}
-#: The message class of each input and output type.
-_MESSAGE_CLASSES = {FLOAT64: Float64, BOOL: Bool, POINT: PointStamped, POLYGON: PolygonStamped,
-                    "nav_msgs/msg/Odometry": Odometry, "std_msgs/msg/Header": Header}
 #: A kind of fault is logged at its first occurrence, then at most this often (with counts), s.
 FAULT_LOG_PERIOD_S = 5.0
-
-
-def _raw_sender(pub) -> Callable[[bytes], None]:
-    """Return how to publish CDR bytes on ``pub``.
-
-    Its handle's ``publish_raw`` (rclpy's own call under ``Publisher.publish``, without the
-    per-call type checks: 2.2 against 3.7 µs), or ``Publisher.publish`` where the handle has no
-    such method.
-    """
-    send = getattr(pub.handle, "publish_raw", None)
-    return send if callable(send) else pub.publish
-
-
-class Publications:
-    """The node's publishers, and for each possible primary model the plan of one sample.
-
-    One publisher per topic of :func:`~mos_monitor.pipeline.outputs.output_messages`; a plan is
-    (topic, encoder) pairs.
-
-    Messages go out as CDR bytes built by the encoders the replay's output bag uses too (about
-    a fifth of the cost of building message objects, which matters at 26 topics per sample and
-    1 kHz). :attr:`sends` maps each topic to the function that publishes its bytes.
-    """
-
-    def __init__(self, node: Node, settings: MonitorSettings, qos: QoSProfile,
-                 latched_qos: QoSProfile) -> None:
-        self.node, self.qos, self.latched_qos = node, qos, latched_qos
-        self.publishers: dict[str, Any] = {}
-        self.sends: dict[str, Callable[[bytes], None]] = {}
-        self.plans: dict[int, tuple[Layout, list, list]] = {}
-        self.rebuild(settings)
-
-    def rebuild(self, settings: MonitorSettings) -> None:
-        """Make the plans anew, e.g. after the static bounds changed.
-
-        A disabled axis's bounds are constants in ~/bos; publishers are made once per topic.
-        """
-        for primary in range(len(MODELS)):
-            layout = Layout(settings.axes, primary)
-            plan, flags = [], []
-            for msg in output_messages(settings, layout):
-                if msg.topic not in self.publishers:
-                    pub = self.node.create_publisher(
-                        _MESSAGE_CLASSES[msg.msgtype], msg.topic,
-                        self.latched_qos if msg.latched else self.qos)
-                    self.publishers[msg.topic] = pub
-                    self.sends[msg.topic] = _raw_sender(pub)
-                plan.append((msg.topic, encoder(msg)))
-                if msg.latched:
-                    flags.append(msg.topic)
-            self.plans[primary] = (layout, plan, flags)
-
-    def publish(self, sample: MonitorSample) -> None:
-        """Every output topic for one sample."""
-        layout, plan, _ = self.plans[sample.primary]
-        vec = layout.build(sample)
-        stamp = sample.stamp_ns
-        sends = self.sends
-        for topic, encode in plan:
-            sends[topic](encode(stamp, vec))
-
-    def publish_flags(self, step: bool) -> None:
-        """Every step_predicted topic (latched) set to ``step``."""
-        data = cdr.encode_bool(step)
-        for topic in self.plans[0][2]:
-            self.sends[topic](data)
 
 
 def _guarded(method: Callable) -> Callable:
@@ -249,7 +178,7 @@ class MonitorNode(Node):
                                     ("bos_markers", markers_qos, self._on_bos_markers)):
             topic, msgtype = self._inputs[role]
             self._input_subs[role] = self.create_subscription(
-                _MESSAGE_CLASSES[msgtype], topic, callback, qos, raw=True,
+                MESSAGE_CLASSES[msgtype], topic, callback, qos, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     incompatible_qos=functools.partial(self._on_incompatible_qos, role)))
         self._wrong_publishers: set[tuple[str, str, str]] = set()

@@ -1,0 +1,92 @@
+"""The node's publishers: every output topic of one sample, sent as CDR bytes.
+
+What is published is declared once, in :func:`~mos_monitor.pipeline.outputs.output_messages`
+(topics, types, values, polygon order, frame); the replay's output bag uses the same
+declaration and the same encoders.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from geometry_msgs.msg import PointStamped, PolygonStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from std_msgs.msg import Bool, Float64, Header
+
+from ..io import cdr
+from ..model import MODELS
+from ..pipeline.monitor import MonitorSample
+from ..pipeline.outputs import BOOL, encoder, FLOAT64, Layout, output_messages, POINT, POLYGON
+from ..pipeline.settings import MonitorSettings
+
+#: The message class of each input and output type.
+MESSAGE_CLASSES = {FLOAT64: Float64, BOOL: Bool, POINT: PointStamped, POLYGON: PolygonStamped,
+                   "nav_msgs/msg/Odometry": Odometry, "std_msgs/msg/Header": Header}
+
+
+def _raw_sender(pub) -> Callable[[bytes], None]:
+    """Return how to publish CDR bytes on ``pub``.
+
+    Its handle's ``publish_raw`` (rclpy's own call under ``Publisher.publish``, without the
+    per-call type checks: 2.2 against 3.7 µs), or ``Publisher.publish`` where the handle has no
+    such method.
+    """
+    send = getattr(pub.handle, "publish_raw", None)
+    return send if callable(send) else pub.publish
+
+
+class Publications:
+    """The node's publishers, and for each possible primary model the plan of one sample.
+
+    One publisher per topic of :func:`~mos_monitor.pipeline.outputs.output_messages`; a plan is
+    (topic, encoder) pairs.
+
+    Messages go out as CDR bytes built by the encoders the replay's output bag uses too (about
+    a fifth of the cost of building message objects, which matters at 26 topics per sample and
+    1 kHz). :attr:`sends` maps each topic to the function that publishes its bytes.
+    """
+
+    def __init__(self, node: Node, settings: MonitorSettings, qos: QoSProfile,
+                 latched_qos: QoSProfile) -> None:
+        self.node, self.qos, self.latched_qos = node, qos, latched_qos
+        self.publishers: dict[str, Any] = {}
+        self.sends: dict[str, Callable[[bytes], None]] = {}
+        self.plans: dict[int, tuple[Layout, list, list]] = {}
+        self.rebuild(settings)
+
+    def rebuild(self, settings: MonitorSettings) -> None:
+        """Make the plans anew, e.g. after the static bounds changed.
+
+        A disabled axis's bounds are constants in ~/bos; publishers are made once per topic.
+        """
+        for primary in range(len(MODELS)):
+            layout = Layout(settings.axes, primary)
+            plan, flags = [], []
+            for msg in output_messages(settings, layout):
+                if msg.topic not in self.publishers:
+                    pub = self.node.create_publisher(
+                        MESSAGE_CLASSES[msg.msgtype], msg.topic,
+                        self.latched_qos if msg.latched else self.qos)
+                    self.publishers[msg.topic] = pub
+                    self.sends[msg.topic] = _raw_sender(pub)
+                plan.append((msg.topic, encoder(msg)))
+                if msg.latched:
+                    flags.append(msg.topic)
+            self.plans[primary] = (layout, plan, flags)
+
+    def publish(self, sample: MonitorSample) -> None:
+        """Every output topic for one sample."""
+        layout, plan, _ = self.plans[sample.primary]
+        vec = layout.build(sample)
+        stamp = sample.stamp_ns
+        sends = self.sends
+        for topic, encode in plan:
+            sends[topic](encode(stamp, vec))
+
+    def publish_flags(self, step: bool) -> None:
+        """Every step_predicted topic (latched) set to ``step``."""
+        data = cdr.encode_bool(step)
+        for topic in self.plans[0][2]:
+            self.sends[topic](data)
