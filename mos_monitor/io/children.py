@@ -36,6 +36,16 @@ def start_child(process) -> None:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+def kill_child(process, conn) -> None:
+    """Kill a writer child whose output is given up, wait for it, and close its pipe.
+
+    First the child, then its file: a child still writing would write the file again.
+    """
+    process.kill()
+    process.join()
+    conn.close()
+
+
 def child_signals() -> None:
     """Set a forked child's signals: ignore Ctrl-C, die quietly on SIGTERM.
 

@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from .atomic import AtomicFile
-from .children import child_outcome, child_signals, failure, start_child
+from .children import child_outcome, child_signals, failure, kill_child, start_child
 from ..pipeline.outputs import Layout
 
 
@@ -128,8 +128,6 @@ class CsvSink:
 
     def abort(self) -> None:
         if self.child is not None:
-            self.child.kill()
-            self.child.join()
+            kill_child(self.child, self.conn)
             self.child = None
-            self.conn.close()
         self.file.abort()

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .summary import TrialResult, TrialTracker
 from ..io.atomic import AtomicFile, OutputError
-from ..io.children import child_outcome, child_signals, failure, start_child
+from ..io.children import child_outcome, child_signals, failure, kill_child, start_child
 from ..model import MODELS
 from ..pipeline.outputs import Layout
 from ..pipeline.settings import MonitorSettings
@@ -131,9 +131,6 @@ class FigureOutput:
 
     def abort(self) -> None:
         if self.child is not None:
-            # first the child, then its file: a child still drawing would write it again
-            self.child.kill()
-            self.child.join()
+            kill_child(self.child, self.conn)
             self.child = None
-            self.conn.close()
         self.file.abort()
