@@ -18,7 +18,7 @@ from mos_monitor.fsr import cli, figures
 from mos_monitor.fsr.parallel import Progress
 from mos_monitor.model import AXES, load_profiles
 from mos_monitor.model import fsr
-from mos_monitor.pipeline.settings import build_settings, static_bounds
+from mos_monitor.pipeline.settings import build_settings, package_config_dir, static_bounds
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SMALL = ["--com-norms", "0,1.5", "--time-steps", "2"]
@@ -54,7 +54,7 @@ def test_map_csv_columns_grid_and_values(tmp_path, defaults):
     assert sorted(set(data[:, 0].round(9))) == pytest.approx(2.0 + 0.06 * np.arange(11))
     assert sorted(set(data[:, 1])) == [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5]
     subject, bounds = defaults
-    sched = load_profiles(cli.package_config_dir() / "perturbations.yaml")[
+    sched = load_profiles(package_config_dir() / "perturbations.yaml")[
         "large_backward"].axis("sagittal")
     assert data[:, 2] == pytest.approx(bounds["sagittal"].upper
                                        - data[:, 1] * bounds["sagittal"].length)
@@ -155,7 +155,7 @@ def test_threshold_csv_table_and_values(tmp_path, defaults):
     assert [(r[0], r[1]) for r in rows] == [("large_backward", "nsh"), ("large_backward", "sh"),
                                             ("large_left", "nsh"), ("large_left", "sh")]
     subject, bounds = defaults
-    profiles = load_profiles(cli.package_config_dir() / "perturbations.yaml")
+    profiles = load_profiles(package_config_dir() / "perturbations.yaml")
     for r, (axis, x) in zip(rows, [("sagittal", 0.06)] * 2 + [("frontal", 0.0)] * 2):
         assert float(r[2]) == x                               # quiet stance by default
         th = fsr.step_threshold(subject=subject, bounds=bounds[axis],

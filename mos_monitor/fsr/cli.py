@@ -27,22 +27,21 @@ from __future__ import annotations
 
 import argparse
 import csv
-from dataclasses import dataclass, replace
+from dataclasses import replace
 import math
 from pathlib import Path
 import signal
 import sys
 import traceback
-from typing import Mapping, Optional, Sequence, TextIO
+from typing import Optional, Sequence, TextIO
 
 from . import grid, sensitivity, threshold
+from .config import Configuration, load_configuration, profile_axis, quiet_stance_com
 from .ocp import ACCURATE, FIRST_ORDER
 from .parallel import Progress
 from ..io.atomic import AtomicFile, OutputError
-from ..model import AXES, AxisSchedule, Bounds, ConfigurationError, PerturbationProfile, Subject
+from ..model import AXES, AxisSchedule, ConfigurationError, PerturbationProfile
 from ..model import fsr as analytic
-from ..model import load_profiles
-from ..pipeline.settings import build_settings, package_config_dir, static_bounds
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_CHECK, EXIT_OUTPUT = 0, 1, 2, 3, 5
 EXIT_INTERRUPTED = 130
@@ -50,72 +49,12 @@ _PROG = "fsr"
 
 #: The profiles ``verify`` checks by default (those of them that the profiles files define).
 VERIFY_PROFILES = ("sim_i", "sim_ii", "sim_iii", "fsr_three_pulse", "fsr_sinusoid")
-#: The package's verification profiles, read after the node's profiles file.
-FSR_PROFILES_FILE = "fsr_profiles.yaml"
 #: ``threshold``: largest accepted |solver − analytic| / analytic.
 THRESHOLD_RTOL = 1e-4
 
 
 class UsageError(Exception):
     """Bad command line (exit 2)."""
-
-
-# -- configuration --------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Configuration:
-    """What ``fsr`` needs from the configuration: the person, the static BoS, the profiles."""
-
-    subject: Subject
-    bounds: Mapping[str, Bounds]
-    profiles: Mapping[str, PerturbationProfile]
-
-
-def load_configuration(params_files: Sequence[str],
-                       profiles_files: Sequence[str] = ()) -> Configuration:
-    """Return the subject, BoS bounds and profiles, read as the node reads them.
-
-    The one place this command reads configuration. Parameters files as for the node and
-    ``replay`` (default: the package's ``config/mos_monitor.yaml``; later files win); profiles
-    from ``profiles_files`` if given (later files win), else the parameters' ``profiles_file``
-    over the package's ``config/fsr_profiles.yaml``.
-
-    Raises
-    ------
-    ConfigurationError
-        Naming the parameter or profiles-file field that is wrong.
-
-    """
-    from ..ros import rosconfig
-    files = list(params_files) or [str(package_config_dir() / "mos_monitor.yaml")]
-    rcl_args = [_PROG, "--ros-args", *(t for f in files for t in ("--params-file", f)), "--"]
-    values = dict(rosconfig.read(rcl_args).values)
-    values.pop("profile", None)            # the node's armed profile: not ours to check
-    given = None
-    if profiles_files:
-        given = {}
-        for path in profiles_files:
-            given.update(load_profiles(path))
-    settings = build_settings(values, profiles=given)
-    profiles = dict(settings.profiles)
-    if given is None:
-        for name, profile in load_profiles(package_config_dir() / FSR_PROFILES_FILE).items():
-            profiles.setdefault(name, profile)
-    return Configuration(settings.subject, static_bounds(settings.values), profiles)
-
-
-def quiet_stance_com(axis: str) -> float:
-    """Return the default CoM position standing still: the simulated person's quiet stance, m."""
-    from ..simulate import ControllerParams
-    return float(ControllerParams().reference.get(axis, 0.0))
-
-
-def profile_axis(profile: PerturbationProfile, requested: str) -> str:
-    """Return ``requested``, or for ``auto`` the profile's only moving axis (else sagittal)."""
-    if requested != "auto":
-        return requested
-    moving = [a for a in AXES if not profile.axis(a).is_empty]
-    return moving[0] if len(moving) == 1 else "sagittal"
 
 
 # -- the command line -----------------------------------------------------------------------------
