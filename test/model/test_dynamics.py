@@ -113,7 +113,7 @@ def raw_torque_model(subject: Subject, mu: float, shear: bool):
 
 def _shipped():
     profiles = load_profiles(
-        __import__("pathlib").Path(__file__).resolve().parents[1] / "config" / "perturbations.yaml")
+        __import__("pathlib").Path(__file__).resolve().parents[2] / "config" / "perturbations.yaml")
     out = []
     for name, prof in profiles.items():
         for axis, sched in prof.axes.items():

@@ -256,7 +256,7 @@ def test_simulated_fast_platform_stream_off_the_mocap_ticks(tmp_path):
 
 def test_the_shipped_bags_are_recorded_in_varying_order():
     for name in sim.SAMPLE_BAGS:
-        bag = sim.read_trial_bag(Path(__file__).resolve().parents[1] / "bags" / name)
+        bag = sim.read_trial_bag(Path(__file__).resolve().parents[2] / "bags" / name)
         com_log = np.array(bag.log_times["/com"])
         platform_log = np.array(bag.log_times["/platform"])
         com_first = np.mean(com_log < platform_log)

@@ -18,7 +18,7 @@ from mos_monitor.ros.node import MonitorNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-CONFIG = Path(__file__).resolve().parents[1] / "config"
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from mos_monitor.model import (
     AXES, AxisSchedule, Pulse, Subject, all_constants, axis_margins, com_trajectory, load_profiles,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BAGS = REPO / "bags"
 SAGITTAL_TRIALS = ("small_forward", "small_backward", "large_forward", "large_backward")
 
