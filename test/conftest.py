@@ -1,4 +1,4 @@
-"""Test-session setup shared by every test.
+"""Test-session setup and the fixtures shared by every test.
 
 ROS tests talk over DDS. Each pytest session takes a ROS_DOMAIN_ID of its own (unless the caller
 already set one, as .ci/run does) and limits discovery to this machine, so that parallel test
@@ -8,10 +8,20 @@ crossed between two processes on the default domain).
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
+import math
 import os
 import random
+import signal
+import struct
+import subprocess
 import sys
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 import pytest
 
@@ -78,8 +88,7 @@ QOS = """- history: 3
 @pytest.fixture(scope="session")
 def typestore():
     """Return rosbags' ROS 2 Jazzy types."""
-    from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_JAZZY)
+    return _typestore()
 
 
 @pytest.fixture(scope="session")
@@ -273,3 +282,573 @@ def mcap_layout():
         return out
 
     return layout
+
+
+# -- small synthetic trial bags (no simulator needed) ----------------------------------------
+#
+# A trial: the platform follows the planned schedule of a profile exactly (integrated
+# analytically); the CoM, relative to the platform, sways gently and is thrown opposite to the
+# platform's first acceleration, a little more than the static BoS allows for the large
+# profiles. Written with rosbags' Writer (rosbag2 MCAP, Jazzy types); Odometry bytes are packed
+# here directly so that long bags are quick to make.
+
+#: the log time (ns) of the recording's start in bags of ``write_trial_bag``: the first trial's
+#: trigger is ``lead_s`` later
+TRIAL_T0 = 1_718_000_000_000_000_000
+
+
+@functools.lru_cache(maxsize=None)
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_profiles():
+    from mos_monitor.model import load_profiles
+    return load_profiles(REPO / "config" / "perturbations.yaml")
+
+
+def _odometry_cdr(stamp_ns: int, frame: str, child: str, pos: Sequence[float],
+                  vel: Sequence[float]) -> bytes:
+    """nav_msgs/Odometry bytes (little-endian CDR, zero orientation/covariance)."""
+    from mos_monitor.io import cdr
+
+    head = cdr.encode_header(stamp_ns, frame)
+    c = child.encode() + b"\x00"
+    body = head + b"\x00" * ((-len(head)) & 3) + struct.pack("<I", len(c)) + c
+    body += b"\x00" * ((4 - len(body)) & 7)
+    return (body + struct.pack("<3d", *pos) + struct.pack("<4d", 0.0, 0.0, 0.0, 1.0)
+            + b"\x00" * 288 + struct.pack("<3d", *vel) + b"\x00" * 24 + b"\x00" * 288)
+
+
+def _sha256(path: Path) -> str:
+    """Checksum of a file, or of every file of a directory (sorted)."""
+    h = hashlib.sha256()
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    for p in files:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _write_trial_bag(path: Path, profile: str = "small_backward", *, trials: int = 1,
+                     trial_s: float = 8.0, lead_s: float = 1.0, rate_hz: float = 100.0,
+                     com_topic: str = "/com", platform_topic: str = "/platform",
+                     trigger_topic: Optional[str] = "/trial_start",
+                     trigger_name: Optional[str] = None,
+                     frame: str = "world", step_at: Optional[float] = None,
+                     compression: bool = False, com_type: str = "nav_msgs/msg/Odometry",
+                     extra: Sequence[tuple[str, str, int, bytes]] = (), seed: int = 1) -> Path:
+    """Write a rosbag2 MCAP bag with ``trials`` back-to-back trials of ``profile``.
+
+    Returns the bag directory. Topics: com (Odometry), platform (Odometry), trial_start
+    (Header, frame_id = ``trigger_name`` or the profile name), /sim/step (Header) when
+    ``step_at`` (trial time) is given, plus ``extra`` (topic, type, log time, raw) messages.
+    """
+    import numpy as np
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    from mos_monitor.io import cdr
+    from mos_monitor.model import planned_velocity
+
+    prof = _shipped_profiles()[profile]
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz
+    axis_index = {"sagittal": 0, "frontal": 1}
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compression:
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.open()
+    conns = {}
+
+    def conn(topic, msgtype):
+        if topic not in conns:
+            conns[topic] = writer.add_connection(topic, msgtype, typestore=_typestore())
+        return conns[topic]
+
+    c_com = conn(com_topic, com_type)
+    c_plat = conn(platform_topic, "nav_msgs/msg/Odometry")
+    c_trig = conn(trigger_topic, "std_msgs/msg/Header") if trigger_topic else None
+    c_step = conn("/sim/step", "std_msgs/msg/Header") if step_at is not None else None
+    base = np.array([1.5, 0.8, 0.12])
+    offset = np.zeros(3)
+    first = prof.start or 0.0
+    for k in range(trials):
+        trig_ns = TRIAL_T0 + int(round((lead_s + k * trial_s) * 1e9))
+        if c_trig is not None:
+            name = prof.name if trigger_name is None else trigger_name
+            writer.write(c_trig, trig_ns, cdr.encode_header(trig_ns, name))
+        if c_step is not None:
+            s_ns = trig_ns + int(round(step_at * 1e9))
+            writer.write(c_step, s_ns, cdr.encode_header(s_ns, "step"))
+        start = -lead_s if k == 0 else 0.0
+        t = np.arange(start, trial_s - 1e-9, dt)
+        vel_axes = planned_velocity(prof, t)
+        pos_axes = {a: np.concatenate(([0.0], np.cumsum((v[1:] + v[:-1]) / 2 * dt)))
+                    for a, v in vel_axes.items()}
+        sway = 0.02 + 0.003 * np.sin(2 * np.pi * 0.3 * t + k)
+        dsway = 0.003 * 2 * np.pi * 0.3 * np.cos(2 * np.pi * 0.3 * t + k)
+        for i, tt in enumerate(t):
+            stamp = trig_ns + int(round(tt * 1e9))
+            pp = base + offset
+            pv = np.zeros(3)
+            for a, v in vel_axes.items():
+                pp[axis_index[a]] += pos_axes[a][i]
+                pv[axis_index[a]] = v[i]
+            rel = np.array([sway[i], 0.0, 0.9])
+            relv = np.array([dsway[i], 0.0, 0.0])
+            for a, sched in prof.axes.items():
+                j = axis_index[a]
+                p1 = sched.pulses[0].accel if sched.pulses else 0.0
+                u = tt - first
+                if u > 0:   # thrown opposite to the first acceleration, then back
+                    bump = -p1 * 0.11 * u * math.exp(1 - u / 0.35) / 0.35
+                    dbump = -p1 * 0.11 * math.exp(1 - u / 0.35) / 0.35 * (1 - u / 0.35)
+                    rel[j] += bump
+                    relv[j] += dbump
+            noise = rng.normal(0.0, 1e-4, 3)
+            cpos = pp + rel + noise
+            cvel = pv + relv
+            writer.write(c_plat, stamp, _odometry_cdr(stamp, frame, "platform", pp, pv))
+            if com_type == "nav_msgs/msg/Odometry":
+                writer.write(c_com, stamp, _odometry_cdr(stamp, frame, "com", cpos, cvel))
+            else:
+                writer.write(c_com, stamp, cdr.encode_point_stamped(stamp, frame, cpos))
+        for a in pos_axes:
+            offset[axis_index[a]] += pos_axes[a][-1]
+    for topic, msgtype, log_ns, raw in extra:
+        writer.write(conn(topic, msgtype), log_ns, raw)
+    writer.close()
+    return path
+
+
+def _mcap_file(bag: Path) -> Path:
+    """The .mcap file of a bag directory written by the ``write_trial_bag`` fixture."""
+    return next(bag.glob("*.mcap"))
+
+
+@pytest.fixture(scope="session")
+def trial_t0() -> int:
+    """The log time (ns) at which bags of ``write_trial_bag`` start (lead_s before a trigger)."""
+    return TRIAL_T0
+
+
+@pytest.fixture(scope="session")
+def write_trial_bag():
+    """Return ``write(path, profile, *, trials, trial_s, ...)``: a synthetic trial bag.
+
+    A rosbag2 MCAP bag of back-to-back trials of a shipped profile (see ``_write_trial_bag``);
+    it returns the bag directory.
+    """
+    return _write_trial_bag
+
+
+@pytest.fixture(scope="session")
+def odometry_cdr():
+    """Return ``encode(stamp_ns, frame, child, pos, vel)``: nav_msgs/Odometry CDR bytes."""
+    return _odometry_cdr
+
+
+@pytest.fixture(scope="session")
+def mcap_file():
+    """Return ``find(bag)``: the .mcap file of a bag directory of ``write_trial_bag``."""
+    return _mcap_file
+
+
+@pytest.fixture(scope="session")
+def sha256():
+    """Return ``checksum(path)``: of a file, or of every file of a directory (to show that an
+    input was never modified)."""
+    return _sha256
+
+
+# -- ROS: the node in its own process, a test-side rclpy node, messages ----------------------
+#
+# The node starts the way a user starts it, in its own process, with this venv's own Python
+# (the re-exec trap of the PyPI wheels: never another venv's interpreter), the repository on
+# PYTHONPATH and the session's ROS_DOMAIN_ID (set above). The test side is an rclpy node spun
+# manually with a SingleThreadedExecutor (``spin_until``), with publishers and collecting
+# subscriptions.
+#
+# Robustness on a loaded 2-core machine: wait for discovery in both directions before
+# publishing, generous timeouts, and never rely on DDS ordering across topics (publish the
+# platform sample, give it a few ms, then the CoM sample of the same stamp).
+
+VENV_PYTHON = Path(sys.prefix) / "bin" / "python"
+READY_MARK = "ready:"
+
+
+# -- the node in its own process -------------------------------------------------------------
+
+def _node_env(extra: Optional[Mapping[str, str]] = None, pythonpath: Optional[str] = None
+              ) -> dict[str, str]:
+    """Environment for a node subprocess: this session's DDS isolation, unbuffered logs."""
+    env = dict(os.environ)
+    path = pythonpath if pythonpath is not None else str(REPO)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (path, env.get("PYTHONPATH", "")) if p)
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    if env.get("ROS_LOCALHOST_ONLY") == "0":
+        # deprecated in Jazzy (rcl warns on every start); ROS_AUTOMATIC_DISCOVERY_RANGE rules
+        del env["ROS_LOCALHOST_ONLY"]
+    if extra:
+        env.update(extra)
+    return env
+
+
+def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"subject.height": 1.8}`` → ``{"subject": {"height": 1.8}}``."""
+    out: dict[str, Any] = {}
+    for name, value in flat.items():
+        parts = name.split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _write_params(path: Path, flat: Mapping[str, Any], node_name: str = "mos_monitor") -> Path:
+    """A ``--params-file`` for ``node_name``. Written as JSON (valid YAML) so that every string is
+    quoted: rcl reads a bare ``y`` as a boolean."""
+    path.write_text(json.dumps({node_name: {"ros__parameters": _nest(flat)}}, indent=1))
+    return path
+
+
+@functools.lru_cache(maxsize=None)
+def _params_file_values(path: str) -> tuple:
+    from mos_monitor.ros import rosconfig
+    return tuple(rosconfig.read(["test", "--ros-args", "--params-file", path]).values.items())
+
+
+def _params_file_values_dict(path: Path | str) -> dict[str, Any]:
+    """Every parameter value node ``mos_monitor`` gets from the params file ``path``, read by
+    rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`)."""
+    return {k: (list(v) if isinstance(v, list) else v)
+            for k, v in _params_file_values(str(path))}
+
+
+class NodeProcess:
+    """``mos_monitor`` in its own process; stderr and stdout go to files under ``workdir``."""
+
+    def __init__(self, cmd: Sequence[str], workdir: Path, env: Optional[dict] = None) -> None:
+        workdir.mkdir(parents=True, exist_ok=True)
+        self.cmd = list(cmd)
+        self.stdout_path = workdir / "node.stdout"
+        self.stderr_path = workdir / "node.stderr"
+        self._out = open(self.stdout_path, "wb")
+        self._err = open(self.stderr_path, "wb")
+        self.proc = subprocess.Popen(self.cmd, stdout=self._out, stderr=self._err,
+                                     stdin=subprocess.DEVNULL, env=env or _node_env())
+
+    @classmethod
+    def module(cls, workdir: Path, ros_args: Sequence[str] = (), *, executor: Optional[str] = None,
+               env: Optional[dict] = None) -> "NodeProcess":
+        """``python -m mos_monitor.ros.node [--executor K] --ros-args ...`` from the repository."""
+        cmd = [str(VENV_PYTHON), "-m", "mos_monitor.ros.node"]
+        if executor:
+            cmd += ["--executor", executor]
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
+        return cls(cmd, workdir, env)
+
+    def output(self) -> str:
+        """stdout and stderr so far (rcutils logs go to stderr)."""
+        self._out.flush()
+        self._err.flush()
+        return (self.stdout_path.read_text(errors="replace")
+                + self.stderr_path.read_text(errors="replace"))
+
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        """Wait for the node's 'ready:' log line; fail with its output if it exits first."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if READY_MARK in self.output():
+                return
+            if self.proc.poll() is not None:
+                raise AssertionError(f"node exited with {self.proc.returncode}:\n{self.output()}")
+            time.sleep(0.05)
+        raise AssertionError(f"node not ready after {timeout} s:\n{self.output()}")
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, float]:
+        """Send ``sig``; return (exit code, seconds until the process ended)."""
+        if self.proc.poll() is not None:
+            return self.proc.returncode, 0.0
+        start = time.monotonic()
+        self.proc.send_signal(sig)
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait(5)
+            raise AssertionError(f"node ignored signal {sig} for {timeout} s:\n{self.output()}")
+        return rc, time.monotonic() - start
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+        self._out.close()
+        self._err.close()
+
+
+# -- the test side ----------------------------------------------------------------------------
+
+def _reliable_qos(depth: int = 100, transient_local: bool = False):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                                  else DurabilityPolicy.VOLATILE))
+
+
+@dataclass
+class Collector:
+    """Messages received on one topic, with their receive times (time.monotonic)."""
+
+    topic: str
+    messages: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    subscription: Any = None
+
+    def __call__(self, msg: Any) -> None:
+        self.messages.append(msg)
+        self.times.append(time.monotonic())
+
+    def __len__(self) -> int:
+        return len(self.messages)
+
+    @property
+    def last(self) -> Any:
+        return self.messages[-1]
+
+
+class TestRos:
+    """A test-side rclpy node, spun manually (SingleThreadedExecutor, this thread only)."""
+
+    __test__ = False  # not a pytest class
+
+    def __init__(self, name: str = "mos_monitor_test") -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        self.node = Node(name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.closed = False
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+    # spinning
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.01))
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = 10.0,
+                   what: str = "condition") -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.005)
+
+    # endpoints
+    def publisher(self, msg_type: Any, topic: str, qos: Any = None):
+        return self.node.create_publisher(msg_type, topic, qos or _reliable_qos(10))
+
+    def collect(self, msg_type: Any, topic: str, qos: Any = None) -> Collector:
+        c = Collector(topic)
+        c.subscription = self.node.create_subscription(msg_type, topic, c, qos or _reliable_qos())
+        return c
+
+    def wait_matched(self, publishers: Iterable[Any] = (), collectors: Iterable[Collector] = (),
+                     timeout: float = 20.0) -> None:
+        """Discovery in both directions: every publisher has a subscriber and every
+        subscription a publisher; then a short settle for the remote side's matching."""
+        publishers, collectors = list(publishers), list(collectors)
+
+        def matched() -> bool:
+            return (all(p.get_subscription_count() > 0 for p in publishers)
+                    and all(c.subscription.get_publisher_count() > 0 for c in collectors))
+
+        def missing() -> str:
+            return ", ".join([p.topic_name for p in publishers if p.get_subscription_count() == 0]
+                             + [c.topic for c in collectors
+                                if c.subscription.get_publisher_count() == 0])
+
+        try:
+            self.spin_until(matched, timeout, "discovery")
+        except AssertionError:
+            raise AssertionError(f"no match after {timeout} s for: {missing()}") from None
+        self.spin_for(0.3)
+
+
+# -- messages ---------------------------------------------------------------------------------
+
+def _stamp_msg(stamp_ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+
+
+def _odometry(stamp_ns: int, position: Sequence[float], velocity: Sequence[float] = (0, 0, 0),
+              frame_id: str = "world"):
+    from nav_msgs.msg import Odometry
+    msg = Odometry()
+    msg.header.stamp = _stamp_msg(stamp_ns)
+    msg.header.frame_id = frame_id
+    p, v = msg.pose.pose.position, msg.twist.twist.linear
+    p.x, p.y, p.z = (float(c) for c in position)
+    v.x, v.y, v.z = (float(c) for c in velocity)
+    msg.pose.pose.orientation.w = 1.0
+    return msg
+
+
+def _trigger(stamp_ns: int, profile: str = ""):
+    from std_msgs.msg import Header
+    return Header(stamp=_stamp_msg(stamp_ns), frame_id=profile)
+
+
+@dataclass
+class Status:
+    level: int
+    message: str
+    values: dict
+
+
+def _parse_diagnostics(array: Any) -> dict[str, Status]:
+    """A DiagnosticArray → {status name: Status(level, message, {key: value})}."""
+    return {s.name: Status(s.level[0] if isinstance(s.level, bytes) else int(s.level),
+                           s.message, {kv.key: kv.value for kv in s.values})
+            for s in array.status}
+
+
+@pytest.fixture(scope="session")
+def venv_python() -> Path:
+    """This venv's own Python, for every child process (never another venv's interpreter)."""
+    return VENV_PYTHON
+
+
+@pytest.fixture(scope="session")
+def node_env():
+    """Return ``env(extra=None, pythonpath=None)``: the environment of a node subprocess.
+
+    This session's DDS isolation, the repository (or ``pythonpath``) on PYTHONPATH, unbuffered
+    logs.
+    """
+    return _node_env
+
+
+@pytest.fixture(scope="session")
+def write_params():
+    """Return ``write(path, flat, node_name="mos_monitor")``: a ``--params-file``.
+
+    Written as JSON (valid YAML) so that every string is quoted: rcl reads a bare ``y`` as a
+    boolean.
+    """
+    return _write_params
+
+
+@pytest.fixture(scope="session")
+def params_file_values():
+    """Return ``values(path)``: what node ``mos_monitor`` gets from a params file, read by rcl
+    as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`)."""
+    return _params_file_values_dict
+
+
+class _Started(list):
+    """What a factory fixture started; closed at its end, whatever the test did."""
+
+    def close_all(self) -> None:
+        for thing in self:
+            thing.close()
+
+
+def _node_starter(started: _Started):
+    def start(workdir: Path, ros_args: Sequence[str] = (), *, executor: Optional[str] = None,
+              env: Optional[dict] = None, cmd: Optional[Sequence[str]] = None) -> NodeProcess:
+        if cmd is None:
+            proc = NodeProcess.module(workdir, ros_args, executor=executor, env=env)
+        else:
+            proc = NodeProcess(cmd, workdir, env)
+        started.append(proc)
+        return proc
+    return start
+
+
+def _driver_maker(made: _Started):
+    def make(name: str = "mos_monitor_test") -> TestRos:
+        made.append(TestRos(name))
+        return made[-1]
+    return make
+
+
+@pytest.fixture
+def start_node():
+    """Return ``start(workdir, ros_args=(), *, executor=None, env=None, cmd=None)``.
+
+    Starts ``python -m mos_monitor.ros.node [--executor K] --ros-args ...`` from the repository
+    (or ``cmd``) as a :class:`NodeProcess`; whatever is still running at the end of the test is
+    killed.
+    """
+    started = _Started()
+    yield _node_starter(started)
+    started.close_all()
+
+
+@pytest.fixture(scope="module")
+def module_start_node():
+    """``start_node`` for module-scoped fixtures: killed at the end of the module."""
+    started = _Started()
+    yield _node_starter(started)
+    started.close_all()
+
+
+@pytest.fixture
+def ros_driver(ros_context):
+    """Return ``make(name)``: a test-side :class:`TestRos` node, closed at the end of the test."""
+    made = _Started()
+    yield _driver_maker(made)
+    made.close_all()
+
+
+@pytest.fixture(scope="module")
+def module_ros_driver(ros_context):
+    """``ros_driver`` for module-scoped fixtures: closed at the end of the module."""
+    made = _Started()
+    yield _driver_maker(made)
+    made.close_all()
+
+
+@pytest.fixture(scope="session")
+def reliable_qos():
+    """Return ``qos(depth=100, transient_local=False)``: a reliable QoS profile."""
+    return _reliable_qos
+
+
+@pytest.fixture(scope="session")
+def odometry():
+    """Return ``msg(stamp_ns, position, velocity=(0, 0, 0), frame_id="world")``: an Odometry."""
+    return _odometry
+
+
+@pytest.fixture(scope="session")
+def trigger():
+    """Return ``msg(stamp_ns, profile="")``: a trial_start Header naming the profile."""
+    return _trigger
+
+
+@pytest.fixture(scope="session")
+def parse_diagnostics():
+    """Return ``parse(array)``: a DiagnosticArray as {status name: Status(level, message,
+    {key: value})}."""
+    return _parse_diagnostics

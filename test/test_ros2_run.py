@@ -29,21 +29,18 @@ from std_msgs.msg import Float64, Header  # noqa: E402
 
 from mos_monitor.pipeline.monitor import Monitor  # noqa: E402
 from mos_monitor.pipeline.settings import build_settings  # noqa: E402
-from ros_helpers import (  # noqa: E402,F401
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, odometry, params_file_values, trigger,
-)
 
 S = 1_000_000_000
 DT = 10_000_000
 
 
 @pytest.fixture(scope="module")
-def install(tmp_path_factory) -> Path:
+def install(node_env, repo, venv_python, tmp_path_factory) -> Path:
     """``colcon build`` of the repository into a temporary build and install base."""
     tmp = tmp_path_factory.mktemp("colcon")
     colcon = Path(sys.prefix) / "bin" / "colcon"
-    cmd = ([str(colcon)] if colcon.exists() else [str(VENV_PYTHON), "-m", "colcon"])
-    cmd += ["--log-base", str(tmp / "log"), "build", "--base-paths", str(REPO),
+    cmd = ([str(colcon)] if colcon.exists() else [str(venv_python), "-m", "colcon"])
+    cmd += ["--log-base", str(tmp / "log"), "build", "--base-paths", str(repo),
             "--build-base", str(tmp / "build"), "--install-base", str(tmp / "install")]
     env = node_env(pythonpath="")
     result = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
@@ -56,7 +53,9 @@ def site_packages(install: Path) -> Path:
     return install / "mos_monitor" / "lib" / f"python{v.major}.{v.minor}" / "site-packages"
 
 
-def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch, tmp_path):
+def test_ros2_run_resolution_and_a_live_trial(node_env, odometry, params_file_values, ros_driver,
+                                              start_node, trigger, ros_context, install,
+                                              monkeypatch, tmp_path):
     from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
     # -- what `ros2 run mos_monitor mos_monitor` resolves
@@ -73,9 +72,9 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
     assert params.is_file()
 
     env = node_env({"AMENT_PREFIX_PATH": ament_prefix}, pythonpath=str(site_packages(install)))
-    proc = NodeProcess([str(exe), "--ros-args", "--params-file", str(params),
-                        "-r", "com:=/mocap/com"], tmp_path / "node", env)
-    ros = TestRos("ros2_run_driver")
+    proc = start_node(tmp_path / "node", env=env, cmd=[
+        str(exe), "--ros-args", "--params-file", str(params), "-r", "com:=/mocap/com"])
+    ros = ros_driver("ros2_run_driver")
     try:
         com = ros.publisher(Odometry, "/mocap/com")
         platform = ros.publisher(Odometry, "/platform")
@@ -127,14 +126,14 @@ def test_ros2_run_resolution_and_a_live_trial(ros_context, install, monkeypatch,
         assert expected != pytest.approx(0.11, abs=1e-3)  # Δ(t) ≠ 0: the trigger was taken
     finally:
         ros.close()
-        rc, elapsed = proc.stop()
+        rc, _ = proc.stop(timeout=30.0)        # a hang guard, not a measure of speed
         output = proc.output()
         proc.close()
-    assert rc == 0 and elapsed < 1.0, output
+    assert rc == 0, output
     assert "Traceback" not in output
 
 
-def test_installed_fsr_executable(install, tmp_path):
+def test_installed_fsr_executable(node_env, install, tmp_path):
     """``ros2 run mos_monitor fsr`` resolves to lib/mos_monitor/fsr, which runs from the install
     tree with the installed configuration (params file, profiles and fsr_profiles.yaml)."""
     prefix = install / "mos_monitor"

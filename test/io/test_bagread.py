@@ -13,11 +13,9 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from mos_monitor.io import cdr
 from mos_monitor.io.bagread import BagError, discover_bags, open_bag
 
-from test_replay_bags import TS, mcap_file, sha256, write_trial_bag
-
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory) -> Path:
+def bag(write_trial_bag, tmp_path_factory) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("br") / "trial", "small_backward",
                            trials=2, trial_s=6.0, step_at=2.5)
 
@@ -38,7 +36,7 @@ def mcap_stream(path: Path):
     return out
 
 
-def test_healthy_equals_rosbags(bag):
+def test_healthy_equals_rosbags(sha256, bag):
     before = sha256(bag)
     with open_bag(bag) as b:
         got = list(b.messages())
@@ -50,7 +48,7 @@ def test_healthy_equals_rosbags(bag):
     assert sha256(bag) == before
 
 
-def test_topic_selection_and_bare_mcap(bag):
+def test_topic_selection_and_bare_mcap(mcap_file, bag):
     with open_bag(mcap_file(bag)) as b:
         assert set(b.topics) == {"/com", "/platform", "/trial_start", "/sim/step"}
         assert b.topics["/com"].msgtype == "nav_msgs/msg/Odometry"
@@ -72,7 +70,7 @@ def test_directory_without_metadata(bag, tmp_path):
     assert discover_bags([tmp_path]) == [crashed]
 
 
-def test_truncated_at_70_percent(bag, tmp_path):
+def test_truncated_at_70_percent(mcap_file, sha256, bag, tmp_path):
     src = mcap_file(bag)
     data = src.read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -95,7 +93,7 @@ def test_truncated_at_70_percent(bag, tmp_path):
     assert sha256(cut) == before
 
 
-def test_damaged_chunk_is_skipped_and_reported(bag, tmp_path):
+def test_damaged_chunk_is_skipped_and_reported(mcap_file, bag, tmp_path):
     src = mcap_file(bag)
     data = bytearray(src.read_bytes())
     # find the second chunk record and break the opcode of a record in its middle
@@ -133,11 +131,11 @@ def test_damaged_chunk_is_skipped_and_reported(bag, tmp_path):
     assert set(got) <= set(healthy)          # nothing invented
 
 
-def test_overlapping_chunks_merge_in_log_time_order(tmp_path):
+def test_overlapping_chunks_merge_in_log_time_order(typestore, tmp_path):
     path = tmp_path / "overlap"
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        a = w.add_connection("/a", "std_msgs/msg/Header", typestore=TS)
-        b = w.add_connection("/b", "std_msgs/msg/Header", typestore=TS)
+        a = w.add_connection("/a", "std_msgs/msg/Header", typestore=typestore)
+        b = w.add_connection("/b", "std_msgs/msg/Header", typestore=typestore)
         big = "x" * 3000   # ~3 kB messages, so that chunks (1 MiB) roll over
         for i in range(1200):
             w.write(a, 10 + 2 * i, cdr.encode_header(10 + 2 * i, big))
@@ -150,7 +148,7 @@ def test_overlapping_chunks_merge_in_log_time_order(tmp_path):
     assert len(got) == 2400
 
 
-def test_zstd_chunks(tmp_path):
+def test_zstd_chunks(write_trial_bag, tmp_path):
     path = write_trial_bag(tmp_path / "z", trial_s=3.0, compression=True)
     with open_bag(path) as b:
         got = list(b.messages())
@@ -170,14 +168,14 @@ def test_unusable_files(tmp_path, content, match):
         open_bag(path)
 
 
-def test_cut_before_any_channel(bag, tmp_path):
+def test_cut_before_any_channel(mcap_file, bag, tmp_path):
     path = tmp_path / "tiny.mcap"
     path.write_bytes(mcap_file(bag).read_bytes()[:200])
     with pytest.raises(BagError, match="no topics"):
         open_bag(path)
 
 
-def test_missing_and_discovery(bag, tmp_path):
+def test_missing_and_discovery(mcap_file, bag, tmp_path):
     with pytest.raises(BagError, match="no such file"):
         open_bag(tmp_path / "nope")
     folder = tmp_path / "many"
@@ -191,10 +189,10 @@ def test_missing_and_discovery(bag, tmp_path):
         discover_bags([tmp_path / "many" / ".hidden.tmp-1"])
 
 
-def test_sqlite3_bag(tmp_path):
+def test_sqlite3_bag(typestore, tmp_path):
     path = tmp_path / "db"
     with Writer(path, version=9) as w:                  # rosbags' default storage: SQLite3
-        c = w.add_connection("/trial_start", "std_msgs/msg/Header", typestore=TS)
+        c = w.add_connection("/trial_start", "std_msgs/msg/Header", typestore=typestore)
         for i in range(5):
             w.write(c, 100 + i, cdr.encode_header(100 + i, f"p{i}"))
     with open_bag(path) as bag:

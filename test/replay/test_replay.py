@@ -4,6 +4,7 @@ the output bag, the summary, configuration from the node's command line."""
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import struct
@@ -17,17 +18,17 @@ from mos_monitor.replay import cli as replay_cli
 from mos_monitor.replay import bag as replay_one
 from mos_monitor.io import outbag
 from mos_monitor import replay
-from mos_monitor.model import MODELS
-from mos_monitor.pipeline.monitor import AXIS_DIRECTIONS, Monitor
+from mos_monitor.model import MODELS, load_profiles
+from mos_monitor.pipeline.monitor import Monitor
 from mos_monitor.pipeline.settings import build_settings
 
-from ros_helpers import params_file_values
-from test_replay_bags import REPO, TS, sha256, write_trial_bag
 
+REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / "config" / "mos_monitor.yaml"
-#: the axes the shipped configuration enables, and their margin directions
-ENABLED = build_settings(params_file_values(CONFIG)).axes
-DIRECTIONS = [d for a in ENABLED for d in AXIS_DIRECTIONS[a]]
+#: the axes the shipped configuration enables (config/mos_monitor.yaml: axes.enabled), and their
+#: margin directions (docs: forward/backward along the sagittal axis, left/right frontal)
+ENABLED = ("sagittal", "frontal")
+DIRECTIONS = ["forward", "backward", "left", "right"]
 MANDATED = ["stamp_ns", "t_trial_s"] + [
     f"{m}_{c}" for m in MODELS
     for c in [f"margin_{d}" for d in DIRECTIONS] + ["margin_min", "step_predicted"]]
@@ -49,14 +50,21 @@ def bits(x: float) -> bytes:
     return struct.pack("<d", x)
 
 
-def reference_samples(bag: Path, overrides: dict | None = None, com="/com", platform="/platform",
-                      trigger="/trial_start"):
+@pytest.fixture(scope="session")
+def reference_samples(params_file_values, typestore):
+    """Return ``reference_samples(bag, overrides=None, ...)``: what a Monitor fed from rosbags'
+    own reader and deserializer computes (independent of bagread/cdr)."""
+    return functools.partial(_reference_samples, params_file_values, typestore)
+
+
+def _reference_samples(params_file_values, typestore, bag: Path, overrides: dict | None = None,
+                       com="/com", platform="/platform", trigger="/trial_start"):
     """Monitor fed from rosbags' own reader and deserializer (independent of bagread/cdr)."""
     values = params_file_values(CONFIG)
     values.update(overrides or {})
     out: list = []
     monitor = Monitor(build_settings(values), out.append)
-    with AnyReader([bag], default_typestore=TS) as reader:
+    with AnyReader([bag], default_typestore=typestore) as reader:
         for conn, log_time, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == trigger:
@@ -77,7 +85,7 @@ def reference_samples(bag: Path, overrides: dict | None = None, com="/com", plat
 
 
 @pytest.fixture(scope="module")
-def bags(tmp_path_factory):
+def bags(write_trial_bag, tmp_path_factory):
     root = tmp_path_factory.mktemp("replay_bags")
     return {
         "small": write_trial_bag(root / "small_backward", "small_backward", trials=2,
@@ -104,7 +112,7 @@ def recording_render(record_dir: Path):
 
 
 @pytest.fixture(scope="module")
-def replayed(bags, tmp_path_factory):
+def replayed(sha256, bags, tmp_path_factory):
     from mos_monitor.replay import figure
     out = tmp_path_factory.mktemp("replay_out")
     drawn = tmp_path_factory.mktemp("figure_calls")
@@ -129,12 +137,11 @@ def test_outputs_and_columns(replayed):
     assert "Hof" in text and "small_backward #1" in text and "small_backward #2" in text
 
 
-def test_the_figure_shows_the_first_trial(bags, replayed):
+def test_the_figure_shows_the_first_trial(profiles_file, bags, replayed):
     """Fig. 2A of trial 1: a PNG of the documented size that matplotlib reads back, drawn from
     the CSV's own margins on the threatened side and the bag's platform velocity."""
     from matplotlib.image import imread
     from mos_monitor.replay.figure import AFTER_S, BEFORE_S
-    from test_replay_bags import PROFILES
     out, _, drawn = replayed
     image = imread(out / "small_backward.png")
     assert image.shape == (660, 770, 4)                   # 7 x 6 in at 110 dpi, RGBA
@@ -142,7 +149,7 @@ def test_the_figure_shows_the_first_trial(bags, replayed):
     call = np.load(drawn / "small_backward.png.npz")
     assert str(call["title"]) == ("small_backward, trial 1: small_backward — forward margin")
     assert str(call["direction"]) == "forward"   # a backward translation throws the CoM forward
-    profile = PROFILES["small_backward"]
+    profile = load_profiles(profiles_file)["small_backward"]
     lo, hi = profile.start - BEFORE_S, profile.end + AFTER_S
     assert tuple(call["window"]) == (lo, hi)
     _, rows = read_csv(out / "small_backward.csv")
@@ -171,7 +178,7 @@ def test_the_figure_shows_the_first_trial(bags, replayed):
         for m in MODELS]
 
 
-def test_csv_is_bit_identical_to_monitor(bags, replayed):
+def test_csv_is_bit_identical_to_monitor(reference_samples, bags, replayed):
     out, _, _ = replayed
     _, rows = read_csv(out / "small_backward.csv")
     ref = reference_samples(bags["small"])
@@ -192,9 +199,15 @@ def test_csv_is_bit_identical_to_monitor(bags, replayed):
     assert {r["trial"] for r in rows} == {"0", "1", "2"}
 
 
-def output_bag(path: Path) -> dict[str, list]:
+@pytest.fixture(scope="session")
+def output_bag(typestore):
+    """Return ``output_bag(path)``: every output bag message, {topic: [values]}."""
+    return functools.partial(_output_bag, typestore)
+
+
+def _output_bag(typestore, path: Path) -> dict[str, list]:
     out: dict[str, list] = {}
-    with AnyReader([path], default_typestore=TS) as reader:
+    with AnyReader([path], default_typestore=typestore) as reader:
         for conn, t, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.msgtype == "std_msgs/msg/Float64":
@@ -213,7 +226,7 @@ def output_bag(path: Path) -> dict[str, list]:
     return out
 
 
-def test_output_bag_topics_and_values(bags, replayed):
+def test_output_bag_topics_and_values(output_bag, reference_samples, bags, replayed):
     out, _, _ = replayed
     got = output_bag(out / "small_backward_mos")
     base = "/mos_monitor"
@@ -250,7 +263,7 @@ def test_output_bag_topics_and_values(bags, replayed):
     assert (out / "small_backward_mos" / "metadata.yaml").exists()
 
 
-def test_fast_packer_is_used_and_equals_the_slow_path(bags, tmp_path):
+def test_fast_packer_is_used_and_equals_the_slow_path(output_bag, bags, tmp_path):
     args, rcl_args = replay_cli.parse_args([str(bags["large"])])
     values, topics = replay_cli.configuration(args, rcl_args)
     results = {}
@@ -292,7 +305,7 @@ def test_summary_window_and_step(bags, tmp_path):
     assert (tmp_path / "large_backward_summary.txt").read_text().count("large_backward #1") == 1
 
 
-def test_ros_args_remap_and_params(tmp_path):
+def test_ros_args_remap_and_params(output_bag, reference_samples, write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "mocap", "small_forward", com_topic="/mocap/com",
                           trial_s=4.0)
     params = tmp_path / "lab.yaml"
@@ -316,7 +329,7 @@ def test_ros_args_remap_and_params(tmp_path):
     assert (tmp_path / "c" / "mocap.csv").read_bytes() == (tmp_path / "b" / "mocap.csv").read_bytes()
 
 
-def test_output_topic_remap_and_namespace(bags, tmp_path):
+def test_output_topic_remap_and_namespace(output_bag, bags, tmp_path):
     args = [bags["large"], "-o", tmp_path, "--no-figure", "--ros-args", "-r", "__ns:=/lab",
             "-r", "~/margin/min:=/primary_min", "-r", "com:=/com", "-r", "platform:=/platform",
             "-r", "trial_start:=/trial_start", "-r", "/sim/step:=/sim/step"]
@@ -332,7 +345,7 @@ def test_output_topic_remap_and_namespace(bags, tmp_path):
     assert "/primary_min" in topics and "/lab/mos_monitor/margin/forward" in topics
 
 
-def test_frontal_axis_and_copy_inputs(tmp_path):
+def test_frontal_axis_and_copy_inputs(output_bag, typestore, write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "left", "large_left", trial_s=5.0)
     code, text = run(bag, "-o", tmp_path / "o", "--no-figure", "--copy-inputs", "--csv-detail",
                      "-p", "axes.enabled:=[sagittal, frontal]")
@@ -347,7 +360,7 @@ def test_frontal_axis_and_copy_inputs(tmp_path):
     got = output_bag(tmp_path / "o" / "left_mos")
     assert {"/mos_monitor/margin/left", "/mos_monitor/margin/right", "/com", "/platform",
             "/trial_start"} <= set(got)
-    with AnyReader([bag], default_typestore=TS) as reader:
+    with AnyReader([bag], default_typestore=typestore) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         first_com = next(raw for c, _, raw in reader.messages() if c.topic == "/com")
     assert {t: len(got[t]) for t in counts} == counts
@@ -356,7 +369,7 @@ def test_frontal_axis_and_copy_inputs(tmp_path):
     assert first_com is not None
 
 
-def test_point_com_input(tmp_path):
+def test_point_com_input(write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "pt", "small_backward", trial_s=4.0,
                           com_type="geometry_msgs/msg/PointStamped")
     code, text = run(bag, "-o", tmp_path / "o", "--no-figure", "-p", "com.msg_type:=point")
@@ -366,7 +379,7 @@ def test_point_com_input(tmp_path):
     assert code == replay.EXIT_UNUSABLE and "nav_msgs/msg/Odometry" in text
 
 
-def test_profile_override_and_platform_onset(tmp_path):
+def test_profile_override_and_platform_onset(trial_t0, write_trial_bag, tmp_path):
     no_trigger = write_trial_bag(tmp_path / "nt", "small_backward", trigger_topic=None,
                                  trial_s=5.0)
     code, text = run(no_trigger, "-o", tmp_path / "a", "--no-figure")
@@ -379,8 +392,7 @@ def test_profile_override_and_platform_onset(tmp_path):
         (row,) = list(csv.DictReader(f))
     assert row["profile"] == "small_backward"
     # the detected onset places time zero within a sample of the true trigger
-    from test_replay_bags import T0
-    assert abs(int(row["trigger_stamp_ns"]) - (T0 + 1_000_000_000)) <= 20_000_000
+    assert abs(int(row["trigger_stamp_ns"]) - (trial_t0 + 1_000_000_000)) <= 20_000_000
     unnamed = write_trial_bag(tmp_path / "un", "small_backward", trigger_name="wrong_name",
                               trial_s=4.0)
     code, text = run(unnamed, "-o", tmp_path / "c", "--no-figure")
@@ -448,7 +460,8 @@ def test_crash_leaves_no_complete_looking_output(bags, tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_copy_skips_unknown_types_and_outputs_are_not_inputs(tmp_path):
+def test_copy_skips_unknown_types_and_outputs_are_not_inputs(output_bag, write_trial_bag,
+                                                             tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     folder = tmp_path / "session"

@@ -4,6 +4,7 @@ message naming the problem, never a traceback, inputs never modified."""
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import os
 import subprocess
@@ -19,8 +20,7 @@ from mos_monitor import replay
 from mos_monitor.pipeline.monitor import Monitor
 from mos_monitor.pipeline.settings import build_settings
 
-from ros_helpers import params_file_values
-from test_replay_bags import REPO, mcap_file, sha256, write_trial_bag
+REPO = Path(__file__).resolve().parents[2]
 
 
 def run(*args) -> tuple[int, str]:
@@ -30,18 +30,24 @@ def run(*args) -> tuple[int, str]:
 
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory) -> Path:
+def bag(write_trial_bag, tmp_path_factory) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("faults") / "trial", "small_backward",
                            trials=2, trial_s=6.0)
 
 
 @pytest.fixture(scope="module")
-def zbag(tmp_path_factory) -> Path:
+def zbag(write_trial_bag, tmp_path_factory) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("faults_z") / "ztrial", "large_forward",
                            trials=3, trial_s=6.0, compression=True)
 
 
-def salvaged_reference(path: Path) -> list[tuple[int, str]]:
+@pytest.fixture(scope="session")
+def salvaged_reference(params_file_values):
+    """Return ``salvaged_reference(path)``: what salvage should compute, from mcap's reader."""
+    return functools.partial(_salvaged_reference, params_file_values)
+
+
+def _salvaged_reference(params_file_values, path: Path) -> list[tuple[int, str]]:
     """(stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader over
     every complete chunk, in log-time order, through a Monitor."""
     msgs = []
@@ -66,7 +72,7 @@ def salvaged_reference(path: Path) -> list[tuple[int, str]]:
     return out
 
 
-def test_truncated_at_70_percent(bag, tmp_path):
+def test_truncated_at_70_percent(salvaged_reference, mcap_file, sha256, bag, tmp_path):
     data = mcap_file(bag).read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.7)])
@@ -102,7 +108,7 @@ def chunk_offsets(data: bytes) -> list[int]:
     return out
 
 
-def test_flipped_bytes_in_the_middle_of_a_compressed_bag(zbag, tmp_path):
+def test_flipped_bytes_in_the_middle_of_a_compressed_bag(mcap_file, sha256, zbag, tmp_path):
     data = bytearray(mcap_file(zbag).read_bytes())
     middle = len(data) // 2
     for i in range(middle, middle + 64):
@@ -119,7 +125,7 @@ def test_flipped_bytes_in_the_middle_of_a_compressed_bag(zbag, tmp_path):
     assert (tmp_path / "out" / "flipped.csv").exists()
 
 
-def test_undecompressable_chunk_is_skipped(zbag, tmp_path):
+def test_undecompressable_chunk_is_skipped(mcap_file, zbag, tmp_path):
     data = bytearray(mcap_file(zbag).read_bytes())
     chunks = chunk_offsets(bytes(data))
     assert len(chunks) >= 2
@@ -135,7 +141,7 @@ def test_undecompressable_chunk_is_skipped(zbag, tmp_path):
     assert "of 1900" in text                     # /com: read N of 1900
 
 
-def test_flipped_bytes_uncompressed(bag, tmp_path):
+def test_flipped_bytes_uncompressed(mcap_file, bag, tmp_path):
     """Without compression or CRCs a flip inside message data cannot be seen by the container;
     whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3."""
     for k, where in enumerate((0.3, 0.5, 0.8)):
@@ -167,7 +173,7 @@ def test_missing_input(tmp_path):
     assert code == replay.EXIT_UNUSABLE and "no such file" in text
 
 
-def test_missing_topic(tmp_path):
+def test_missing_topic(write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "np", "small_backward", platform_topic="/stage",
                           trial_s=3.0)
     code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
@@ -177,7 +183,7 @@ def test_missing_topic(tmp_path):
     assert code == 0, text
 
 
-def test_wrong_type(tmp_path):
+def test_wrong_type(write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "wt", "small_backward", trial_s=3.0, com_topic="/c",
                           extra=[("/com", "std_msgs/msg/Header", 10**18,
                                   cdr.encode_header(10**18, "x"))])
@@ -186,7 +192,7 @@ def test_wrong_type(tmp_path):
     assert "topic /com (com) has type std_msgs/msg/Header, expected nav_msgs/msg/Odometry" in text
 
 
-def test_no_computable_sample(tmp_path):
+def test_no_computable_sample(write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "fr", "small_backward", trial_s=3.0, frame="odom")
     code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
     assert code == replay.EXIT_UNUSABLE
@@ -196,7 +202,7 @@ def test_no_computable_sample(tmp_path):
     assert code == 0, text
 
 
-def test_undecodable_messages_are_counted(tmp_path):
+def test_undecodable_messages_are_counted(write_trial_bag, tmp_path):
     bag = write_trial_bag(tmp_path / "ud", "small_backward", trial_s=3.0,
                           extra=[("/com", "nav_msgs/msg/Odometry", 10**18 + k, b"\x00\x01\x00\x00junk")
                                  for k in range(3)])
@@ -245,20 +251,19 @@ def test_output_inside_the_input_folder_is_a_clear_error(tmp_path):
     assert code == 4 and "no bags to replay" in text
 
 
-def test_output_bag_chunk_times_cover_stamps_that_went_back(tmp_path):
+def test_output_bag_chunk_times_cover_stamps_that_went_back(typestore, tmp_path):
     """A source that restarts (a looped recording) puts older stamps after newer ones."""
     from mcap.reader import make_reader
-    from test_replay_bags import TS
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.highlevel import AnyReader
     looped = tmp_path / "looped"
-    with AnyReader([sample_bags() / "small_backward"], default_typestore=TS) as reader:
+    with AnyReader([sample_bags() / "small_backward"], default_typestore=typestore) as reader:
         msgs = [(c.topic, c.msgtype, t, raw) for c, t, raw in reader.messages()]
     with Writer(looped, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {}
         for topic, msgtype, _, _ in msgs:
             if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=TS)
+                conns[topic] = w.add_connection(topic, msgtype, typestore=typestore)
         # the recording, then its first half again: log times go on, the header stamps (in
         # the raw bytes) start over, so the last stamp of the output is not the largest
         start, end = msgs[0][2], msgs[-1][2]

@@ -8,13 +8,15 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from mos_monitor import replay
 from mos_monitor.io import atomic
 
-from test_replay_bags import REPO, write_trial_bag
+REPO = Path(__file__).resolve().parents[2]
+
 
 #: replay.main in a child process that stops before it commits the CSV (its output bag is in
 #: place already) until a line comes on its stdin
@@ -39,7 +41,7 @@ def run(*args) -> tuple[int, str]:
 
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory):
+def bag(write_trial_bag, tmp_path_factory):
     return write_trial_bag(tmp_path_factory.mktemp("outputs") / "trial", "large_backward",
                            trial_s=5.0)
 

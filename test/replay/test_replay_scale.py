@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from test_replay_bags import REPO, write_trial_bag
+REPO = Path(__file__).resolve().parents[2]
+
 
 pytestmark = pytest.mark.slow
 
@@ -35,7 +36,7 @@ def peak(bag: Path, out: Path) -> dict:
     return data
 
 
-def test_peak_rss_does_not_grow_with_the_bag(tmp_path):
+def test_peak_rss_does_not_grow_with_the_bag(write_trial_bag, tmp_path):
     one = write_trial_bag(tmp_path / "one", "small_backward", trials=2, trial_s=8.0)
     ten = write_trial_bag(tmp_path / "ten", "small_backward", trials=20, trial_s=8.0)
     size = lambda bag: sum(p.stat().st_size for p in bag.iterdir())  # noqa: E731

@@ -18,7 +18,8 @@ from mos_monitor import replay
 from mos_monitor.io import atomic, children, csvout
 from mos_monitor.replay import figure
 
-from test_replay_bags import REPO, write_trial_bag
+REPO = Path(__file__).resolve().parents[2]
+
 
 #: replay.main in a child process whose figure child or CSV writer child (``sys.argv[1]``)
 #: says so on stdout and then blocks, so that a signal reliably finds it at work; for ``worker``
@@ -55,7 +56,7 @@ sys.exit(replay.main(argv))
 
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory) -> Path:
+def bag(write_trial_bag, tmp_path_factory) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("signals") / "trial", "large_backward",
                            trial_s=5.0)
 
@@ -104,7 +105,7 @@ def test_stopped_while_a_child_is_at_work(bag, tmp_path, where, sig, to_group, s
     assert list(out.iterdir()) == []          # no output, no temporary, no lock
 
 
-def test_sigterm_with_jobs_stops_the_workers_and_leaves_nothing(tmp_path):
+def test_sigterm_with_jobs_stops_the_workers_and_leaves_nothing(write_trial_bag, tmp_path):
     bags = [write_trial_bag(tmp_path / "in" / f"b{k}", "small_backward", trial_s=3.0)
             for k in range(2)]
     out = tmp_path / "out"

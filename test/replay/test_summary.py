@@ -7,6 +7,7 @@ import csv
 import io
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,16 +18,18 @@ from mos_monitor.io.bagread import open_bag
 from mos_monitor.model import MODELS, load_profiles
 from mos_monitor.replay.summary import TrialTracker, format_table, write_csv
 
-from test_replay_bags import REPO, T0, TS, write_trial_bag
 
+REPO = Path(__file__).resolve().parents[2]
 PROFILE = load_profiles(REPO / "config" / "perturbations.yaml")["small_backward"]
+#: a trigger stamp (ns) for trials tracked here
+TRIGGER_NS = 1_718_000_001_000_000_000
 #: the summary window of PROFILE: [first acceleration, last + 1 s]
 W0, W1 = PROFILE.start, PROFILE.end + 1.0
 
 
 def tracked(index: int, times, margin: float = 0.05, step: bool = False, rejected: int = 0):
     """A finished trial of PROFILE whose samples (at ``times``) all have ξmin = ``margin``."""
-    tracker = TrialTracker("b", index, T0, PROFILE, "nsh")
+    tracker = TrialTracker("b", index, TRIGGER_NS, PROFILE, "nsh")
     for t in times:
         tracker.add(float(t), [margin, 1.0 if step else 0.0] * len(MODELS))
     tracker.rejected = rejected
@@ -100,10 +103,11 @@ def test_a_single_trial_with_data_has_no_sd():
     assert row.split()[1:4] == ["2.0", "±", "—"] and row.split()[10] == "1"
 
 
-def test_replay_of_a_recording_stopped_after_a_trigger(tmp_path):
+def test_replay_of_a_recording_stopped_after_a_trigger(trial_t0, typestore, write_trial_bag,
+                                                       tmp_path):
     """The recorder stopped 1.5 s after the third trigger, before that trial's perturbation."""
     full = write_trial_bag(tmp_path / "full", "small_backward", trials=3, trial_s=6.0)
-    end = T0 + int((1.0 + 2 * 6.0 + 1.5) * 1e9)
+    end = trial_t0 + int((1.0 + 2 * 6.0 + 1.5) * 1e9)
     stopped = tmp_path / "in" / "stopped"
     stopped.parent.mkdir()
     with open_bag(full) as bag:
@@ -112,7 +116,7 @@ def test_replay_of_a_recording_stopped_after_a_trigger(tmp_path):
         conns = {}
         for topic, msgtype, t, raw in messages:
             if topic not in conns:
-                conns[topic] = writer.add_connection(topic, msgtype, typestore=TS)
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=typestore)
             writer.write(conns[topic], t, raw)
     shutil.copytree(full, tmp_path / "in" / "full")
     buf = io.StringIO()

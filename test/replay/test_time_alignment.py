@@ -10,6 +10,7 @@ time, in log-time order.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import random
@@ -25,7 +26,6 @@ from mos_monitor import simulate as sim
 from mos_monitor.model import AXES, MODELS, STATIONARY, all_constants, axis_margins
 from mos_monitor.pipeline.settings import build_settings
 
-from test_replay_bags import TS, odometry_cdr
 
 S = 1_000_000_000
 MS = 1_000_000
@@ -52,8 +52,14 @@ def com_state(t):
     return px + 0.06 + 0.01 * np.sin(3.0 * t), pv + 0.03 * np.cos(3.0 * t)
 
 
-def write_bag(path: Path, com_stamps, platform_stamps, com_log, platform_log, *,
-              platform_offset_ns: int = 0, trigger_log=T0 + 2 * MS) -> Path:
+@pytest.fixture
+def write_bag(typestore, odometry_cdr):
+    """Return ``write(path, com_stamps, platform_stamps, com_log, platform_log, ...)``."""
+    return functools.partial(_write_bag, typestore, odometry_cdr)
+
+
+def _write_bag(typestore, odometry_cdr, path: Path, com_stamps, platform_stamps, com_log,
+               platform_log, *, platform_offset_ns: int = 0, trigger_log=T0 + 2 * MS) -> Path:
     """A bag in log-time order. The platform's stamps may carry a driver clock offset."""
     msgs = [(int(trigger_log), 2, "/trial_start", cdr.encode_header(T0, PROFILE))]
     for s, log in zip(platform_stamps, platform_log):
@@ -68,7 +74,7 @@ def write_bag(path: Path, com_stamps, platform_stamps, com_log, platform_log, *,
     msgs.sort(key=lambda m: (m[0], m[1]))
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    conns = {t: writer.add_connection(t, ty, typestore=TS) for t, ty in (
+    conns = {t: writer.add_connection(t, ty, typestore=typestore) for t, ty in (
         ("/trial_start", "std_msgs/msg/Header"), ("/platform", "nav_msgs/msg/Odometry"),
         ("/com", "nav_msgs/msg/Odometry"))}
     for log, _, topic, raw in msgs:
@@ -154,7 +160,7 @@ CASES = ["platform first", "com first", "jitter", "stamp jitter", "clock offset"
 
 
 @pytest.mark.parametrize("kind", CASES)
-def test_replay_uses_the_platform_at_the_com_stamp(tmp_path, kind):
+def test_replay_uses_the_platform_at_the_com_stamp(write_bag, tmp_path, kind):
     com, platform, com_log, platform_log, offset = stream_case(kind)
     bag = write_bag(tmp_path / "trial", com, platform, com_log, platform_log,
                     platform_offset_ns=offset)
@@ -168,7 +174,7 @@ def test_replay_uses_the_platform_at_the_com_stamp(tmp_path, kind):
     assert_rows_match(rows, want, com)
 
 
-def test_every_arrival_order_gives_the_same_numbers(tmp_path):
+def test_every_arrival_order_gives_the_same_numbers(write_bag, tmp_path):
     results = []
     for kind in ("platform first", "com first", "jitter"):
         com, platform, com_log, platform_log, _ = stream_case(kind)
@@ -179,7 +185,7 @@ def test_every_arrival_order_gives_the_same_numbers(tmp_path):
     assert results[0] == results[1] == results[2]          # bit for bit, as text
 
 
-def test_a_platform_stream_that_stops_is_extrapolated_then_stale_and_said(tmp_path):
+def test_a_platform_stream_that_stops_is_extrapolated_then_stale_and_said(write_bag, tmp_path):
     com, platform, com_log, platform_log, _ = stream_case("com first")
     keep = platform < T0 + 2 * S                   # the platform driver dies mid-trial
     bag = write_bag(tmp_path / "trial", com, platform[keep], com_log, platform_log[keep])
@@ -200,7 +206,7 @@ def test_a_platform_stream_that_stops_is_extrapolated_then_stale_and_said(tmp_pa
     assert_rows_match(rows[:int(np.sum(good))], want, com[good])
 
 
-def test_a_com_stream_without_platform_is_unusable_and_says_why(tmp_path):
+def test_a_com_stream_without_platform_is_unusable_and_says_why(write_bag, tmp_path):
     com, _, com_log, _, _ = stream_case("jitter")
     bag = write_bag(tmp_path / "trial", com, [], com_log, [])
     code, rows, text = replay_csv(bag, tmp_path / "out")

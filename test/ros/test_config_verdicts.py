@@ -28,10 +28,10 @@ from mos_monitor.ros import node as node_module  # noqa: E402
 from mos_monitor import replay  # noqa: E402
 from mos_monitor.ros import rosconfig  # noqa: E402
 from mos_monitor.model import ConfigurationError  # noqa: E402
-from ros_helpers import REPO, NodeProcess  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
+REPO = Path(__file__).resolve().parents[2]
 SHIPPED = (REPO / "config" / "mos_monitor.yaml").read_text()
 
 
@@ -223,13 +223,13 @@ PROCESS_CASES = [name for name, case in CASES.items() if case.error] + [
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PROCESS_CASES)
-def test_the_node_process_gives_that_verdict(name, tmp_path):
+def test_the_node_process_gives_that_verdict(start_node, name, tmp_path):
     """``python -m mos_monitor.ros.node`` (what the console entry runs): exit 2 and the replay's
     line for a bad configuration; "ready" and exit 0 on SIGINT for a good one."""
     case = CASES[name]
     args, _ = command_line(case, tmp_path)
     expected = replay_verdict(args)
-    proc = NodeProcess.module(tmp_path / "node", args)
+    proc = start_node(tmp_path / "node", args)
     try:
         if expected.error is None:
             proc.wait_ready()

@@ -15,9 +15,6 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
-from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, write_params,
-)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -25,12 +22,14 @@ S = 1_000_000_000
 DT = 10_000_000
 
 
-def test_backward_clock_jump_resets_the_monitor(ros_context, tmp_path, profiles_file):
+def test_backward_clock_jump_resets_the_monitor(odometry, parse_diagnostics, ros_driver,
+                                                start_node, write_params, ros_context, tmp_path,
+                                                profiles_file):
     params = write_params(tmp_path / "p.yaml", {
         "use_sim_time": True, "diagnostics.period": 0.2, "compare_models": False,
         "profiles_file": str(profiles_file)})
-    proc = NodeProcess.module(tmp_path / "node", ["--params-file", str(params)])
-    ros = TestRos("clock_driver")
+    proc = start_node(tmp_path / "node", ["--params-file", str(params)])
+    ros = ros_driver("clock_driver")
     try:
         clock = ros.publisher(Clock, "/clock")
         com = ros.publisher(Odometry, "/com")

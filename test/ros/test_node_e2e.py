@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -30,10 +31,6 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from mos_monitor.model import MODELS, all_constants, axis_margins  # noqa: E402
 from mos_monitor.pipeline.monitor import FAULTS  # noqa: E402
 from mos_monitor.pipeline.settings import build_settings  # noqa: E402
-from ros_helpers import (  # noqa: E402,F401
-    NodeProcess, TestRos, odometry, parse_diagnostics, reliable_qos, trigger,
-    write_params,
-)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -70,15 +67,16 @@ def platform_state(t: float) -> tuple[float, float]:
 class Rig:
     """The node process, the test-side node with its endpoints, and the stamp clock."""
 
-    def __init__(self, tmp_path) -> None:
+    def __init__(self, tmp_path, kit) -> None:
+        self.kit = kit
         profiles = tmp_path / "profiles.yaml"
         profiles.write_text(PROFILES)
         self.params = {"profiles_file": str(profiles), "compare_models": True, "model": "nsh",
                        "axes.enabled": ["sagittal", "frontal"], "diagnostics.period": 0.2,
                        "lab_frame": "world"}
-        params_file = write_params(tmp_path / "params.yaml", self.params)
-        self.proc = NodeProcess.module(tmp_path / "node", ["--params-file", str(params_file)])
-        self.ros = TestRos("e2e_driver")
+        params_file = kit.write_params(tmp_path / "params.yaml", self.params)
+        self.proc = kit.start_node(tmp_path / "node", ["--params-file", str(params_file)])
+        self.ros = kit.ros_driver("e2e_driver")
         r = self.ros
         self.com = r.publisher(Odometry, "/com")
         self.platform = r.publisher(Odometry, "/platform")
@@ -86,7 +84,7 @@ class Rig:
         self.out = {f"{p}margin/{d}": r.collect(Float64, f"{p}margin/{d}")
                     for p in PREFIXES for d in DIRECTIONS}
         self.out.update({f"{p}step_predicted": r.collect(Bool, f"{p}step_predicted",
-                                                         reliable_qos(100, True))
+                                                         kit.reliable_qos(100, True))
                          for p in PREFIXES})
         self.out["/mos_monitor/xcom"] = r.collect(PointStamped, "/mos_monitor/xcom")
         self.out["/mos_monitor/bos"] = r.collect(PolygonStamped, "/mos_monitor/bos")
@@ -100,9 +98,9 @@ class Rig:
         return {k: len(c) for k, c in self.out.items()}
 
     def send(self, stamp: int, com_pos, com_vel, plat_pos, plat_vel, frame: str = "world"):
-        self.platform.publish(odometry(stamp, plat_pos, plat_vel))
+        self.platform.publish(self.kit.odometry(stamp, plat_pos, plat_vel))
         self.ros.spin_for(0.008)
-        self.com.publish(odometry(stamp, com_pos, com_vel, frame))
+        self.com.publish(self.kit.odometry(stamp, com_pos, com_vel, frame))
 
     def sample_at_rest(self, stamp: int, t_trial: float = -1.0, offset=OFFSET):
         x, v = platform_state(t_trial)
@@ -138,7 +136,7 @@ class Rig:
 
         def check() -> bool:
             for msg in self.diag.messages[start:]:
-                st = parse_diagnostics(msg)
+                st = self.kit.parse_diagnostics(msg)
                 if predicate(st):
                     found.append(st)
                     return True
@@ -163,8 +161,12 @@ class Rig:
 
 
 @pytest.fixture(scope="module")
-def rig(ros_context, tmp_path_factory):
-    r = Rig(tmp_path_factory.mktemp("e2e"))
+def rig(module_start_node, module_ros_driver, write_params, odometry, reliable_qos,
+        parse_diagnostics, tmp_path_factory):
+    kit = SimpleNamespace(start_node=module_start_node, ros_driver=module_ros_driver,
+                          write_params=write_params, odometry=odometry, reliable_qos=reliable_qos,
+                          parse_diagnostics=parse_diagnostics)
+    r = Rig(tmp_path_factory.mktemp("e2e"), kit)
     try:
         r.warm_up()
         yield r
@@ -189,7 +191,7 @@ def expected_trial(params: dict, times: np.ndarray) -> dict:
     return out
 
 
-def test_trial_margins_match_the_model_core(rig):
+def test_trial_margins_match_the_model_core(trigger, rig):
     # the trial's stamps continue the warm-up's (stamps that leap ahead of the receive clock
     # are rejected as wild)
     T0 = rig.stamp + int(round(0.11 * S))
@@ -270,7 +272,7 @@ def test_parameters_over_the_parameter_services(rig):
     assert debounce.integer_range[0].to_value == 1000
 
 
-def test_late_subscriber_sees_the_current_step_state(rig):
+def test_late_subscriber_sees_the_current_step_state(reliable_qos, ros_driver, rig):
     (r,) = rig.set_parameters(Parameter("bos.forward", value=0.10))  # toe behind the CoM
     assert r.successful
     rig.ros.spin_for(0.5)
@@ -279,7 +281,7 @@ def test_late_subscriber_sees_the_current_step_state(rig):
     assert rig.out["/mos_monitor/step_predicted"].last.data is True
     assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(0.10 - OFFSET[0],
                                                                             abs=1e-9)
-    late = TestRos("late_subscriber")
+    late = ros_driver("late_subscriber")
     try:
         flag = late.collect(Bool, "/mos_monitor/step_predicted", reliable_qos(1, True))
         late.spin_until(lambda: len(flag) > 0, 15.0, "the latched step flag")
@@ -292,7 +294,7 @@ def test_late_subscriber_sees_the_current_step_state(rig):
     assert rig.out["/mos_monitor/step_predicted"].last.data is False
 
 
-def test_bad_input_is_counted_reported_and_publishes_nothing(rig):
+def test_bad_input_is_counted_reported_and_publishes_nothing(odometry, trigger, rig):
     rig.lockstep(rig.next_stamp())
     last = rig.stamp
     at_rest = dict(com_vel=(0.0, 0.0, 0.0), plat_vel=(0.0, 0.0, 0.0))

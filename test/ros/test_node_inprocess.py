@@ -8,6 +8,7 @@ test_node_e2e.py; here they are fast and exhaustive.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import pytest
 
@@ -25,8 +26,6 @@ from mos_monitor.ros.node import MonitorNode, program_options  # noqa: E402
 from mos_monitor.ros.rosconfig import CommandLineError  # noqa: E402
 from mos_monitor.pipeline.settings import PARAMETERS, build_settings  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from ros_helpers import trigger, write_params  # noqa: E402
-from ros_helpers import odometry as odometry_msg  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -35,14 +34,13 @@ T0 = 1000 * S
 DT = 10_000_000
 
 
-def odometry(*args, **kwargs) -> bytes:
-    """What the node's raw Odometry subscriptions receive."""
-    return serialize_message(odometry_msg(*args, **kwargs))
-
-
-def header(*args, **kwargs) -> bytes:
-    """What the node's raw trial_start subscription receives."""
-    return serialize_message(trigger(*args, **kwargs))
+@pytest.fixture(scope="session")
+def raw(odometry, trigger):
+    """What the node's raw subscriptions receive: ``raw.odometry(...)`` (Odometry) and
+    ``raw.header(...)`` (the trial_start Header), serialized."""
+    return SimpleNamespace(
+        odometry=lambda *args, **kwargs: serialize_message(odometry(*args, **kwargs)),
+        header=lambda *args, **kwargs: serialize_message(trigger(*args, **kwargs)))
 
 
 class Spy:
@@ -102,11 +100,11 @@ def node(ros_context, profiles_file):
     n.destroy_node()
 
 
-def good(node: MonitorNode, stamp: int, x: float = 0.02, y: float = 0.01) -> None:
+def good(raw, node: MonitorNode, stamp: int, x: float = 0.02, y: float = 0.01) -> None:
     """Platform, then CoM, of one instant, received at their stamp."""
     node.receive_clock.t = stamp
-    node._on_platform(odometry(stamp, (0.3, -0.1, 0.0), (0.0, 0.0, 0.0)))
-    node._on_com(odometry(stamp, (0.3 + x, -0.1 + y, 0.9), (0.0, 0.0, 0.0)))
+    node._on_platform(raw.odometry(stamp, (0.3, -0.1, 0.0), (0.0, 0.0, 0.0)))
+    node._on_com(raw.odometry(stamp, (0.3 + x, -0.1 + y, 0.9), (0.0, 0.0, 0.0)))
 
 
 # -- parameters ------------------------------------------------------------------------------
@@ -154,32 +152,32 @@ def test_read_only_and_run_time_parameters(node):
     assert node.get_parameter("bos.forward").value == pytest.approx(0.20)
 
 
-def test_run_time_changes_take_effect(node):
+def test_run_time_changes_take_effect(raw, node):
     spy = Spy(node)
-    good(node, T0)
+    good(raw, node, T0)
     nsh_min = spy.last("/mos_monitor/margin/min").data
     assert spy.last("/mos_monitor/nsh/margin/min").data == nsh_min
     r = node.set_parameters_atomically([Parameter("model", value="sh"),
                                         Parameter("bos.forward", value=0.10),
                                         Parameter("step.debounce_samples", value=2)])
     assert r.successful, r.reason
-    good(node, T0 + DT, x=0.12)
+    good(raw, node, T0 + DT, x=0.12)
     assert spy.last("/mos_monitor/margin/min").data == spy.last("/mos_monitor/sh/margin/min").data
     assert spy.last("/mos_monitor/margin/forward").data == pytest.approx(0.10 - 0.12, abs=1e-12)
     assert spy.last("/mos_monitor/step_predicted").data is False  # debounce 2: not yet
-    good(node, T0 + 2 * DT, x=0.12)
+    good(raw, node, T0 + 2 * DT, x=0.12)
     assert spy.last("/mos_monitor/step_predicted").data is True
     (r,) = node.set_parameters([Parameter("bos.backward", value=0.2)])  # not behind the toe
     assert not r.successful
 
 
-def test_rejected_atomic_change_applies_nothing(node):
+def test_rejected_atomic_change_applies_nothing(raw, node):
     r = node.set_parameters_atomically([Parameter("model", value="hof"),
                                         Parameter("profile", value="nope")])
     assert not r.successful
     assert node.get_parameter("model").value == "nsh"
     spy = Spy(node)
-    good(node, T0)
+    good(raw, node, T0)
     assert spy.last("/mos_monitor/margin/min").data == spy.last("/mos_monitor/nsh/margin/min").data
 
 
@@ -200,7 +198,8 @@ def test_invalid_start_up_configuration_names_the_parameter(ros_context, profile
     assert info.value.field == field
 
 
-def test_unknown_names_from_a_params_file_or_overrides(ros_context, tmp_path, profiles_file):
+def test_unknown_names_from_a_params_file_or_overrides(write_params, ros_context, tmp_path,
+                                                       profiles_file):
     path = write_params(tmp_path / "p.yaml", {"subjct.height": 1.8})
     with pytest.raises(ConfigurationError, match="subjct.height: unknown parameter") as info:
         MonitorNode(cli_args=["--ros-args", "--params-file", str(path)])
@@ -210,7 +209,7 @@ def test_unknown_names_from_a_params_file_or_overrides(ros_context, tmp_path, pr
     assert info.value.field == "bos.fwd"
 
 
-def test_params_file_for_another_node_name(ros_context, tmp_path):
+def test_params_file_for_another_node_name(write_params, ros_context, tmp_path):
     path = write_params(tmp_path / "p.yaml", {"subject.height": 1.8}, node_name="mos_monitr")
     with pytest.raises(CommandLineError, match="configures nothing for node /mos_monitor") as info:
         MonitorNode(cli_args=["--ros-args", "--params-file", str(path)])
@@ -267,8 +266,8 @@ def test_raw_odometry_reading_matches_rclpy():
             _check_parse("f" * n, "c" * m, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
 
 
-def test_raw_odometry_nan_and_other_encodings():
-    data = bytearray(odometry(T0, (math.nan, 1.0, 2.0), (0.0, math.inf, 0.0)))
+def test_raw_odometry_nan_and_other_encodings(raw):
+    data = bytearray(raw.odometry(T0, (math.nan, 1.0, 2.0), (0.0, math.inf, 0.0)))
     _, frame, pos, vel = cdr.decode_odometry(bytes(data))
     assert frame == "world" and math.isnan(pos[0]) and math.isinf(vel[1])
     data[1] = 0x07  # an encapsulation the fast path does not take, nor rosbags' reader
@@ -276,11 +275,11 @@ def test_raw_odometry_nan_and_other_encodings():
         cdr.decode_odometry(bytes(data))
 
 
-def test_malformed_packets_are_input_faults_not_internal_errors(node):
+def test_malformed_packets_are_input_faults_not_internal_errors(raw, node):
     spy = Spy(node)
-    good(node, T0)
+    good(raw, node, T0)
     spy.clear()
-    node._on_com(odometry(T0 + DT, (0.3, 0, 0.9))[:40])             # cut short
+    node._on_com(raw.odometry(T0 + DT, (0.3, 0, 0.9))[:40])             # cut short
     node._on_platform(b"\x00\x01\x00\x00garbage")
     node._on_trial_start(b"\x00\x01")
     node._on_bos_markers(b"")
@@ -290,13 +289,13 @@ def test_malformed_packets_are_input_faults_not_internal_errors(node):
     assert "40 bytes" in node.monitor.faults["com_malformed"].last_detail
     records = {r.name: r for r in node.diagnostics_records(1.0)}
     assert FAULTS["com_malformed"] in records[diag.INPUTS].message
-    good(node, T0 + 2 * DT)                 # and the node goes on
+    good(raw, node, T0 + 2 * DT)                 # and the node goes on
     assert len(spy.sent["/mos_monitor/margin/min"]) == 1
 
 
-def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, profiles_file):
+def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(raw, node, profiles_file):
     spy = Spy(node)
-    node._on_trial_start(header(T0, "large_left"))
+    node._on_trial_start(raw.header(T0, "large_left"))
     out: list = []
     twin = Monitor(build_settings({"profiles_file": str(profiles_file),
                                    "axes.enabled": ["sagittal", "frontal"]}), out.append)
@@ -305,7 +304,7 @@ def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, p
     twin.on_platform(stamp, "world", (0.3, -0.1, 0.0), (0.0, 0.0, 0.0))
     twin.on_com(stamp, "world", (0.3 + 0.02, -0.1 + 0.01, 0.9), (0.0, 0.0, 0.0))
     (expected,) = out
-    good(node, stamp)
+    good(raw, node, stamp)
     topics = [t for t in spy.sent if t != "/diagnostics"]
     assert len(topics) == 4 * 6 + 2  # 5 margins + step for ~/ and each model; xcom, bos
     for t in topics:
@@ -333,35 +332,38 @@ def test_one_sample_publishes_every_topic_once_with_the_monitors_numbers(node, p
 
 
 BAD_INPUTS = {
-    "com_nonfinite": lambda n, t: n._on_com(odometry(t + DT, (math.nan, 0, 0.9))),
-    "com_stamp_backwards": lambda n, t: n._on_com(odometry(t - DT, (0.3, 0, 0.9))),
-    "com_stamp_duplicate": lambda n, t: n._on_com(odometry(t, (0.3, 0, 0.9))),
-    "com_frame": lambda n, t: n._on_com(odometry(t + DT, (0.3, 0, 0.9),
+    "com_nonfinite": lambda raw, n, t: n._on_com(raw.odometry(t + DT, (math.nan, 0, 0.9))),
+    "com_stamp_backwards": lambda raw, n, t: n._on_com(raw.odometry(t - DT, (0.3, 0, 0.9))),
+    "com_stamp_duplicate": lambda raw, n, t: n._on_com(raw.odometry(t, (0.3, 0, 0.9))),
+    "com_frame": lambda raw, n, t: n._on_com(raw.odometry(t + DT, (0.3, 0, 0.9),
                                                           frame_id="mocap")),
-    "platform_stale": lambda n, t: (n._on_com(odometry(t + 10 * DT, (0.3, 0, 0.9))),
-                                    setattr(n.receive_clock, "t", t + S), n._on_pairing_timer()),
-    "platform_extrapolated": lambda n, t: (n._on_com(odometry(t + DT, (0.3, 0, 0.9))),
-                                           n.flush()),
-    "com_stamp_ahead": lambda n, t: n._on_com(odometry(t + 10 * S, (0.3, 0, 0.9))),
-    "trigger_implausible": lambda n, t: n._on_trial_start(header(t + 3600 * S, "sim_i")),
-    "platform_nonfinite": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0),
-                                                               (math.inf, 0, 0))),
-    "platform_frame": lambda n, t: n._on_platform(odometry(t + DT, (0, 0, 0), frame_id="odom")),
-    "platform_stamp_backwards": lambda n, t: n._on_platform(odometry(t - DT, (0, 0, 0))),
-    "trigger_unknown_profile": lambda n, t: n._on_trial_start(header(t, "no_such_profile")),
+    "platform_stale": lambda raw, n, t: (n._on_com(raw.odometry(t + 10 * DT, (0.3, 0, 0.9))),
+                                         setattr(n.receive_clock, "t", t + S),
+                                         n._on_pairing_timer()),
+    "platform_extrapolated": lambda raw, n, t: (n._on_com(raw.odometry(t + DT, (0.3, 0, 0.9))),
+                                                n.flush()),
+    "com_stamp_ahead": lambda raw, n, t: n._on_com(raw.odometry(t + 10 * S, (0.3, 0, 0.9))),
+    "trigger_implausible": lambda raw, n, t: n._on_trial_start(raw.header(t + 3600 * S, "sim_i")),
+    "platform_nonfinite": lambda raw, n, t: n._on_platform(raw.odometry(t + DT, (0, 0, 0),
+                                                                        (math.inf, 0, 0))),
+    "platform_frame": lambda raw, n, t: n._on_platform(raw.odometry(t + DT, (0, 0, 0),
+                                                                    frame_id="odom")),
+    "platform_stamp_backwards": lambda raw, n, t: n._on_platform(raw.odometry(t - DT, (0, 0, 0))),
+    "trigger_unknown_profile": lambda raw, n, t: n._on_trial_start(raw.header(t,
+                                                                              "no_such_profile")),
 }
 
 
 @pytest.mark.parametrize("kind", sorted(BAD_INPUTS))
-def test_bad_input_is_counted_reported_and_publishes_nothing(node, kind):
+def test_bad_input_is_counted_reported_and_publishes_nothing(raw, node, kind):
     for k in range(5):
-        good(node, T0 + k * DT)
+        good(raw, node, T0 + k * DT)
     last = T0 + 4 * DT
     node.diagnostics_records(1.0)
     spy = Spy(node)
-    BAD_INPUTS[kind](node, last)
+    BAD_INPUTS[kind](raw, node, last)
     if kind == "trigger_unknown_profile":  # the next samples are suppressed too
-        good(node, last + DT)
+        good(raw, node, last + DT)
         assert node.monitor.faults["trial_suppressed"].count == 1
     if kind == "platform_extrapolated":     # a warning: the sample is computed
         assert len(spy.sent["/mos_monitor/margin/min"]) == 1
@@ -372,14 +374,14 @@ def test_bad_input_is_counted_reported_and_publishes_nothing(node, kind):
     assert FAULTS[kind] in records[diag.INPUTS].message
     assert records[diag.INPUTS].level >= diag.WARN
     # and the node keeps going
-    node._on_trial_start(header(last + 2 * S))
-    good(node, last + 2 * S + DT)
+    node._on_trial_start(raw.header(last + 2 * S))
+    good(raw, node, last + 2 * S + DT)
     assert len(spy.sent["/mos_monitor/margin/min"]) == 1
 
 
-def test_missing_platform(node):
+def test_missing_platform(raw, node):
     spy = Spy(node)
-    node._on_com(odometry(T0, (0.3, 0, 0.9)))
+    node._on_com(raw.odometry(T0, (0.3, 0, 0.9)))
     assert node.monitor.waiting == 1 and node.monitor.faults["platform_missing"].count == 0
     node.receive_clock.t += 31 * 1_000_000      # past platform.max_wait
     node._on_pairing_timer()
@@ -395,9 +397,9 @@ def test_unexpected_exception_in_a_callback_is_counted_not_raised(node):
     assert records[-1].level == diag.ERROR and "unexpected" in records[-1].message
 
 
-def test_diagnostics_array(node):
+def test_diagnostics_array(raw, node):
     spy = Spy(node)
-    good(node, T0)
+    good(raw, node, T0)
     node._on_diagnostics_timer()
     (array,) = spy.sent["/diagnostics"]
     names = [s.name for s in array.status]
@@ -406,13 +408,13 @@ def test_diagnostics_array(node):
                for s in array.status)
 
 
-def test_point_input(ros_context, profiles_file):
+def test_point_input(raw, ros_context, profiles_file):
     n = make_node(profiles_file, **{"com.msg_type": "point"})
     try:
         from geometry_msgs.msg import PointStamped
         spy = Spy(n)
         for k in range(3):
-            n._on_platform(odometry(T0 + k * DT, (0.0, 0.0, 0.0)))
+            n._on_platform(raw.odometry(T0 + k * DT, (0.0, 0.0, 0.0)))
             msg = PointStamped()
             msg.header.frame_id = "world"
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(T0 + k * DT, S)
@@ -427,14 +429,14 @@ def test_point_input(ros_context, profiles_file):
 
 # -- the clock -------------------------------------------------------------------------------
 
-def test_backward_clock_jump_resets_the_monitor(ros_context, profiles_file):
+def test_backward_clock_jump_resets_the_monitor(raw, ros_context, profiles_file):
     n = make_node(profiles_file, use_sim_time=True)
     try:
         spy = Spy(n)
         clock = n.get_clock()
         clock.set_ros_time_override(Time(seconds=100.0, clock_type=clock.clock_type))
-        good(n, 100 * S)
-        n._on_trial_start(header(100 * S, "large_backward"))
+        good(raw, n, 100 * S)
+        n._on_trial_start(raw.header(100 * S, "large_backward"))
         clock.set_ros_time_override(Time(seconds=100.05, clock_type=clock.clock_type))
         assert n.monitor.resets == 0  # forward: nothing
         clock.set_ros_time_override(Time(seconds=100.0, clock_type=clock.clock_type))
@@ -445,7 +447,7 @@ def test_backward_clock_jump_resets_the_monitor(ros_context, profiles_file):
         assert n.monitor.trial.start_ns is None
         assert spy.last("/mos_monitor/step_predicted").data is False
         # the looped bag's first samples are computed again, not rejected as going backwards
-        good(n, 10 * S)
+        good(raw, n, 10 * S)
         assert len(spy.sent["/mos_monitor/margin/min"]) == 2
     finally:
         n.destroy_node()

@@ -17,9 +17,6 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64, Header  # noqa: E402
 
-from ros_helpers import (  # noqa: E402
-    NodeProcess, TestRos, odometry, parse_diagnostics, trigger, write_params,
-)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -28,11 +25,11 @@ DT = 10_000_000
 
 
 @pytest.fixture
-def live(ros_context, tmp_path, profiles_file):
+def live(ros_driver, start_node, write_params, ros_context, tmp_path, profiles_file):
     params = write_params(tmp_path / "p.yaml", {
         "profiles_file": str(profiles_file), "diagnostics.period": 0.2, "compare_models": False})
-    proc = NodeProcess.module(tmp_path / "node", ["--params-file", str(params)])
-    ros = TestRos("inputs_driver")
+    proc = start_node(tmp_path / "node", ["--params-file", str(params)])
+    ros = ros_driver("inputs_driver")
     proc.wait_ready()
     yield proc, ros
     ros.close()
@@ -41,7 +38,7 @@ def live(ros_context, tmp_path, profiles_file):
     assert rc == 0, proc.output()
 
 
-def last_inputs(ros: TestRos, diag, predicate, what: str):
+def last_inputs(parse_diagnostics, ros, diag, predicate, what: str):
     found = []
 
     def check() -> bool:
@@ -56,7 +53,7 @@ def last_inputs(ros: TestRos, diag, predicate, what: str):
     return found[0]
 
 
-def test_one_shot_triggers_from_reliable_publishers_all_arrive(live):
+def test_one_shot_triggers_from_reliable_publishers_all_arrive(parse_diagnostics, trigger, live):
     """As ``ros2 topic pub --once -w 1`` sends them: a new publisher, wait for the match,
     publish once, go. A best-effort subscription lost 10-35 % of these."""
     proc, ros = live
@@ -70,19 +67,21 @@ def test_one_shot_triggers_from_reliable_publishers_all_arrive(live):
         pub.publish(trigger(100 * S + k * S, "small_forward"))
         pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
         ros.node.destroy_publisher(pub)
-    st = last_inputs(ros, diag, lambda st: st.values["trial_start received"] == str(n),
+    st = last_inputs(parse_diagnostics, ros, diag,
+                     lambda st: st.values["trial_start received"] == str(n),
                      f"{n} triggers received")
     assert st.values["trial_start received"] == str(n)
 
 
-def test_best_effort_trigger_and_wrong_type_publishers_are_named(live):
+def test_best_effort_trigger_and_wrong_type_publishers_are_named(parse_diagnostics, live):
     proc, ros = live
     diag = ros.collect(DiagnosticArray, "/diagnostics")
     best_effort = ros.publisher(Header, "/trial_start", QoSProfile(
         depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
     wrong = ros.publisher(PoseStamped, "/com")
     ros.wait_matched(collectors=[diag])
-    st = last_inputs(ros, diag, lambda st: "fault input_wrong_type" in st.values
+    st = last_inputs(parse_diagnostics, ros, diag,
+                     lambda st: "fault input_wrong_type" in st.values
                      and "fault input_qos_incompatible" in st.values, "both named")
     assert "geometry_msgs/msg/PoseStamped on /com" in st.values["fault input_wrong_type"]
     assert "/trial_start" in st.values["fault input_qos_incompatible"]
@@ -93,7 +92,7 @@ def test_best_effort_trigger_and_wrong_type_publishers_are_named(live):
     del best_effort, wrong
 
 
-def test_a_wild_platform_stamp_does_not_stop_the_margins_and_is_on_the_console(live):
+def test_a_wild_platform_stamp_does_not_stop_the_margins_and_is_on_the_console(odometry, live):
     proc, ros = live
     com = ros.publisher(Odometry, "/com")
     platform = ros.publisher(Odometry, "/platform")

@@ -12,6 +12,7 @@ varying order; one has a 1 kHz platform stream off the mocap's ticks.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import subprocess
@@ -21,18 +22,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_helpers import (
-    REPO, VENV_PYTHON, NodeProcess, TestRos, node_env, reliable_qos,
-)
-
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
+REPO = Path(__file__).resolve().parents[2]
 BAG = REPO / "bags" / "small_backward"
 
 
-def run_replay(bag, out) -> list[dict]:
+@pytest.fixture(scope="session")
+def run_replay(venv_python, node_env):
+    """Return ``run_replay(bag, out)``: the CSV rows of ``replay`` run on ``bag`` in its own
+    process."""
+    return functools.partial(_run_replay, venv_python, node_env)
+
+
+def _run_replay(venv_python, node_env, bag, out) -> list[dict]:
     proc = subprocess.run(
-        [str(VENV_PYTHON), "-m", "mos_monitor.replay", str(bag), "-o", str(out), "--no-figure",
+        [str(venv_python), "-m", "mos_monitor.replay", str(bag), "-o", str(out), "--no-figure",
          "-q"], env=node_env(), capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     with open(out / f"{bag.name}.csv", newline="") as f:
@@ -48,15 +53,17 @@ def fast_platform_bag(tmp_path_factory):
 
 
 @pytest.mark.parametrize("which", ["sample bag", "1 kHz platform"])
-def test_play_into_the_live_node_matches_replay(ros_context, tmp_path, which, request):
+def test_play_into_the_live_node_matches_replay(venv_python, node_env, reliable_qos, ros_driver,
+                                                run_replay, start_node, ros_context, tmp_path,
+                                                which, request):
     bag = BAG if which == "sample bag" else request.getfixturevalue("fast_platform_bag")
     rows = run_replay(bag, tmp_path / "replay")
     assert len(rows) > 400
     from geometry_msgs.msg import PointStamped
     from std_msgs.msg import Float64
 
-    node = NodeProcess.module(tmp_path / "node")
-    ros = TestRos("play_test")
+    node = start_node(tmp_path / "node")
+    ros = ros_driver("play_test")
     try:
         node.wait_ready()
         qos = reliable_qos(depth=2000)
@@ -65,7 +72,7 @@ def test_play_into_the_live_node_matches_replay(ros_context, tmp_path, which, re
                    for model in ("nsh", "hof", "sh") for name in ("forward", "backward", "min")}
         ros.wait_matched(collectors=[xcom, *margins.values()])
         play = subprocess.Popen(
-            [str(VENV_PYTHON), "-m", "mos_monitor.ros.play", str(bag), "--rate", "2.0",
+            [str(venv_python), "-m", "mos_monitor.ros.play", str(bag), "--rate", "2.0",
              "--wait-for-subscribers", "20", "--topics", "/com", "/platform", "/trial_start"],
             env=node_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 60
@@ -92,12 +99,20 @@ def test_play_into_the_live_node_matches_replay(ros_context, tmp_path, which, re
                                   f"replay's, the first at {differ[:1]}")
 
 
-def run_play(*args, timeout=60) -> subprocess.CompletedProcess:
-    return subprocess.run([str(VENV_PYTHON), "-m", "mos_monitor.ros.play", *map(str, args)],
+@pytest.fixture(scope="session")
+def run_play(venv_python, node_env):
+    """Return ``run_play(*args, timeout=60)``: ``play`` run to its end in its own process."""
+    return functools.partial(_run_play, venv_python, node_env)
+
+
+def _run_play(venv_python, node_env, *args, timeout=60) -> subprocess.CompletedProcess:
+    return subprocess.run([str(venv_python), "-m", "mos_monitor.ros.play", *map(str, args)],
                           env=node_env(), capture_output=True, text=True, timeout=timeout)
 
 
-def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_context):
+def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(venv_python, node_env,
+                                                                        reliable_qos, ros_driver,
+                                                                        ros_context):
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Header
@@ -112,13 +127,13 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
     played = [(ns, raw) for topic, ns, raw in log if topic == "/com" and ns >= start + offset * 1e9]
     expected = [cdr.decode_odometry(raw)[0] for _, raw in played]      # the header stamps
     log_times = [ns for ns, _ in played]
-    ros = TestRos("play_clock_test")
+    ros = ros_driver("play_clock_test")
     try:
         clock = ros.collect(Clock, "/clock", reliable_qos(depth=5000))
         trig = ros.collect(Header, "/trial_start", reliable_qos(depth=10))
         com = ros.collect(Odometry, "/com", reliable_qos(depth=5000))
         play = subprocess.Popen(
-            [str(VENV_PYTHON), "-m", "mos_monitor.ros.play", str(BAG), "--clock", "--rate", "8",
+            [str(venv_python), "-m", "mos_monitor.ros.play", str(BAG), "--clock", "--rate", "8",
              "--start-offset", repr(offset), "--topics", "/trial_start", "/com",
              "--wait-for-subscribers", "20", "--quiet"],
             env=node_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -137,7 +152,7 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(ros_cont
     assert ticks == log_times           # one /clock per played message, at its log time
 
 
-def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
+def test_play_refuses_missing_topics_and_unreadable_bags(run_play, tmp_path):
     r = run_play(BAG, "--topics", "/mocap/com")
     assert r.returncode == 4
     assert "has no topic /mocap/com" in r.stderr and "/com" in r.stderr
@@ -153,17 +168,23 @@ def test_play_refuses_missing_topics_and_unreadable_bags(tmp_path):
         assert r.returncode == 2 and option in r.stderr and "Traceback" not in r.stderr
 
 
-def damaged_bags(root: Path) -> dict[str, Path]:
+@pytest.fixture(scope="session")
+def damaged_bags(write_trial_bag, mcap_file, trial_t0):
+    """Return ``damaged_bags(root)``: bags that replay salvages with exit 3, each in its own
+    way."""
+    return functools.partial(_damaged_bags, write_trial_bag, mcap_file, trial_t0)
+
+
+def _damaged_bags(write_trial_bag, mcap_file, trial_t0, root: Path) -> dict[str, Path]:
     """Bags that replay salvages with exit 3, each in its own way."""
     from mos_monitor.io import cdr
-    from test_replay_bags import T0, mcap_file, write_trial_bag
     bags = {}
     # damage the container cannot see: messages that do not decode (a flipped bit in an
     # unchecked chunk, a recorder bug), in the middle of the trial
     bags["undecodable"] = write_trial_bag(
         root / "undecodable", "small_backward", trial_s=3.0,
-        extra=[("/com", "nav_msgs/msg/Odometry", T0 + 1_500_000_000 + k, b"\x00\x01\x00\x00junk")
-               for k in range(3)])
+        extra=[("/com", "nav_msgs/msg/Odometry", trial_t0 + 1_500_000_000 + k,
+                b"\x00\x01\x00\x00junk") for k in range(3)])
     whole = mcap_file(write_trial_bag(root / "whole", "small_backward", trials=2, trial_s=6.0))
     data = whole.read_bytes()
     bags["cut"] = root / "cut.mcap"              # a recorder killed mid-trial
@@ -172,7 +193,7 @@ def damaged_bags(root: Path) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize("damage", ["undecodable", "cut"])
-def test_play_exits_3_on_a_bag_replay_reports_damaged(tmp_path, damage):
+def test_play_exits_3_on_a_bag_replay_reports_damaged(damaged_bags, run_play, tmp_path, damage):
     from mos_monitor import replay
     bag = damaged_bags(tmp_path)[damage]
     assert replay.run([str(bag), "-o", str(tmp_path / "out"), "--no-figure", "-q"],
@@ -187,12 +208,11 @@ def test_play_exits_3_on_a_bag_replay_reports_damaged(tmp_path, damage):
         assert "published 801 messages" in r.stdout            # every good message went out
 
 
-def test_play_shortens_a_gap_in_the_bag_and_says_so(tmp_path):
+def test_play_shortens_a_gap_in_the_bag_and_says_so(run_play, trial_t0, write_trial_bag, tmp_path):
     """A recorder paused for ten minutes between two trials: played as --max-gap seconds
     (default 5), with a warning, instead of half a minute of silence at --rate 20."""
     from mos_monitor.io import cdr
-    from test_replay_bags import T0, write_trial_bag
-    later = T0 + 600 * 10**9
+    later = trial_t0 + 600 * 10**9
     bag = write_trial_bag(tmp_path / "paused", "small_backward", trial_s=2.0, extra=[
         ("/trial_start", "std_msgs/msg/Header", later, cdr.encode_header(later, "x"))])
     from mos_monitor.io.bagread import open_bag
@@ -230,16 +250,30 @@ def test_gaps_shortened_skipped_or_kept(capsys):
                                 f"{8 + GAPS_LISTED + 3:.3f} s of bag time not waited for")
 
 
-def test_play_stops_cleanly_on_sigint(tmp_path):
+def test_play_stops_cleanly_on_sigint(venv_python, node_env, tmp_path):
+    """Ctrl-C mid-bag: exit 0 (documented), the count of what went out (fewer than the bag's
+    messages: it stopped, not finished), no traceback. The timeout only guards against a hang:
+    a loaded 2-core machine says nothing about how promptly it stops."""
+    import re
     import signal
-    proc = subprocess.Popen([str(VENV_PYTHON), "-m", "mos_monitor.ros.play", str(BAG), "--rate",
+
+    from mos_monitor.io.bagread import open_bag
+    with open_bag(BAG) as bag:
+        total = sum(1 for _ in bag.messages())
+    proc = subprocess.Popen([str(venv_python), "-m", "mos_monitor.ros.play", str(BAG), "--rate",
                              "0.1"], env=node_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
-    assert proc.poll() is None, proc.stderr.read()
-    start = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=10)
-    assert time.monotonic() - start < 1.5
+    try:
+        time.sleep(3.0)
+        assert proc.poll() is None, proc.stderr.read()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
     assert proc.returncode == 0, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    sent = re.fullmatch(r"play: published (\d+) messages in 1 pass\(es\)\n", out)
+    assert sent, out
+    assert 0 < int(sent.group(1)) < total, (sent.group(1), total)

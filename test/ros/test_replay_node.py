@@ -9,6 +9,7 @@ recorders.
 
 from __future__ import annotations
 
+import functools
 import io
 import struct
 from pathlib import Path
@@ -23,8 +24,8 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 
 from mos_monitor import replay  # noqa: E402
 from mos_monitor.io.bagread import open_bag  # noqa: E402
-from ros_helpers import params_file_values  # noqa: E402
-from test_replay_bags import REPO, TS, write_trial_bag  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
 
 node_module = pytest.importorskip("mos_monitor.ros.node")
 pytestmark = pytest.mark.ros
@@ -89,9 +90,15 @@ def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
         node.destroy_node()
 
 
-def replay_outputs(path: Path) -> dict[str, list]:
+@pytest.fixture(scope="session")
+def replay_outputs(typestore):
+    """Return ``replay_outputs(path)``: the values of every topic of replay's output bag."""
+    return functools.partial(_replay_outputs, typestore)
+
+
+def _replay_outputs(typestore, path: Path) -> dict[str, list]:
     out: dict[str, list] = {}
-    with AnyReader([path], default_typestore=TS) as reader:
+    with AnyReader([path], default_typestore=typestore) as reader:
         for conn, _, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.msgtype in ("std_msgs/msg/Float64", "std_msgs/msg/Bool"):
@@ -120,19 +127,28 @@ def same(a, b) -> bool:
     ("small_backward", {}),
     ("large_left", {"axes.enabled": ["sagittal", "frontal"], "model": "sh"}),
 ])
-def test_node_callbacks_equal_replay(tmp_path, profile, extra):
+def test_node_callbacks_equal_replay(check_node_equals_replay, write_trial_bag, tmp_path,
+                                     profile, extra):
     bag = write_trial_bag(tmp_path / profile, profile, trials=2, trial_s=5.0, step_at=2.4)
     check_node_equals_replay(tmp_path, bag, profile, extra)
 
 
 @pytest.mark.parametrize("name", ["large_backward", "large_left"])
-def test_node_callbacks_equal_replay_on_the_sample_bags(tmp_path, name):
+def test_node_callbacks_equal_replay_on_the_sample_bags(check_node_equals_replay, tmp_path, name):
     """The shipped bags: each instant's CoM and platform in varying order."""
     extra = {"axes.enabled": ["sagittal", "frontal"]}
     check_node_equals_replay(tmp_path, REPO / "bags" / name, name, extra)
 
 
-def check_node_equals_replay(tmp_path, bag, profile, extra):
+@pytest.fixture(scope="session")
+def check_node_equals_replay(params_file_values, replay_outputs):
+    """Return ``check(tmp_path, bag, profile, extra)``: replay and the node's callbacks give
+    bit-identical values on every output topic."""
+    return functools.partial(_check_node_equals_replay, params_file_values, replay_outputs)
+
+
+def _check_node_equals_replay(params_file_values, replay_outputs, tmp_path, bag, profile,
+                              extra):
     overrides = params_file_values(REPO / "config" / "mos_monitor.yaml")
     overrides.update(extra)
     overrides["profiles_file"] = str(REPO / "config" / "perturbations.yaml")
