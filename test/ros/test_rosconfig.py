@@ -8,6 +8,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from rclpy.context import Context  # noqa: E402
+from rclpy.exceptions import InvalidHandle  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import parameter_dict_from_yaml_file  # noqa: E402
 
@@ -104,7 +105,7 @@ def test_read_shuts_its_context_down(monkeypatch):
         rosconfig.read(["test", "--ros-args", "-p", "model:=fancy"])
     assert len(made) == 2
     for context in made:     # shut down and released: its handle is gone
-        with pytest.raises(Exception, match="destruction was requested"):
+        with pytest.raises(InvalidHandle, match="destruction was requested"):
             context.ok()
 
 
