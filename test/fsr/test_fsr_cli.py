@@ -17,7 +17,6 @@ from mos_monitor.model import AXES, load_profiles
 from mos_monitor.model import fsr
 from mos_monitor.pipeline.settings import build_settings, static_bounds
 
-PNG = b"\x89PNG\r\n\x1a\n"
 SMALL = ["--com-norms", "0,1.5", "--time-steps", "2"]
 
 
@@ -71,13 +70,120 @@ def test_map_of_a_frontal_profile_uses_the_lateral_bounds(tmp_path, defaults):
     assert x.max() == pytest.approx(defaults[1]["frontal"].upper)
 
 
-def test_every_command_writes_its_figure(tmp_path):
+@pytest.fixture
+def drawn(monkeypatch):
+    """The matplotlib Figures the fsr figures draw, kept open instead of closed after saving."""
+    figs = []
+    real = figures._pyplot
+
+    class KeepOpen:
+        def __init__(self, plt):
+            self._plt = plt
+
+        def __getattr__(self, name):
+            return getattr(self._plt, name)
+
+        def close(self, fig):
+            figs.append(fig)
+
+    monkeypatch.setattr(figures, "_pyplot", lambda: KeepOpen(real()))
+    yield figs
+    import matplotlib.pyplot as plt
+    for fig in figs:
+        plt.close(fig)
+
+
+def csv_columns(path) -> dict:
+    """A CSV as {column: list of values} (numbers as floats where they parse)."""
+    header, rows = read_csv(path)
+
+    def value(text):
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    return {name: [value(r[k]) for r in rows] for k, name in enumerate(header)}
+
+
+def assert_png_of(path, fig) -> None:
+    """The PNG is the figure at figures.DPI, and not blank."""
+    from matplotlib.image import imread
+    image = imread(path)
+    width, height = fig.get_size_inches() * figures.DPI
+    assert image.shape == (round(height), round(width), 4), path
+    assert len(np.unique(image.reshape(-1, 4), axis=0)) > 50, path     # lines and text
+
+
+def medians(ax) -> list[float]:
+    """The median lines of a boxplot axes, left to right (black, horizontal, box-wide)."""
+    lines = [ln for ln in ax.lines if ln.get_color() == "k" and len(ln.get_xdata()) == 2
+             and ln.get_ydata()[0] == ln.get_ydata()[1]]
+    return [ln.get_ydata()[0] for ln in sorted(lines, key=lambda ln: ln.get_xdata()[0])]
+
+
+def test_every_command_writes_its_figure(tmp_path, drawn):
+    """Each figure shows its CSV's numbers: Fig. 2B the map's grid points and NSh − Sh edge
+    difference, and condition i's pulses (Table 3: −1 then +1 m/s², 0.2 s each); Fig. 3 and
+    Fig. 2C the medians of the CSV's errors per sweep value and per model."""
     assert run("map", "--profile", "sim_i", "-o", str(tmp_path), "-q")[0] == 0
     assert run("sensitivity", "--points", "5", "-o", str(tmp_path), "-q")[0] == 0
     assert run("verify", "--profile", "sim_i", *SMALL, "--first-order", "-o", str(tmp_path),
                "-q")[0] == 0
-    for name in ("sim_i_fsr_map.png", "fsr_sensitivity.png", "fsr_verify.png"):
-        assert (tmp_path / name).read_bytes()[:8] == PNG, name
+    fig_map, fig_sens, fig_verify = drawn
+    assert_png_of(tmp_path / "sim_i_fsr_map.png", fig_map)
+    assert_png_of(tmp_path / "fsr_sensitivity.png", fig_sens)
+    assert_png_of(tmp_path / "fsr_verify.png", fig_verify)
+
+    # Fig. 2B: the CSV's grid points on the surface, in v+/ω
+    grid = csv_columns(tmp_path / "sim_i_fsr_map.csv")
+    t, cn = np.array(grid["t_s"]), np.array(grid["com_norm"])
+    omega = (grid["hof_v_max_mps"][0] - grid["hof_v_min_mps"][0]) / (0.20 + 0.06)  # Hof: ω·ℓ_BoS
+    assert omega == pytest.approx(np.sqrt(9.81 / 1.150), rel=1e-3)
+    surface, top, bottom = fig_map.axes
+    assert fig_map._suptitle.get_text().startswith(
+        "sim_i: upper boundary of the feasible stability region (NSh)")
+    (points,) = [c for c in surface.collections if hasattr(c, "_offsets3d")]
+    xs, ys, zs = (np.asarray(a, dtype=float) for a in points._offsets3d)
+    assert np.array_equal(xs, cn) and np.array_equal(ys, t)
+    assert zs == pytest.approx(np.array(grid["nsh_v_max_mps"]) / omega, abs=1e-12)
+    # the platform acceleration of condition i
+    tt, accel = (np.asarray(a, dtype=float) for a in top.lines[0].get_data())
+    assert tt.min() == 0.0 and tt.max() == pytest.approx(0.40)
+    assert np.all(accel[(tt > 0.0) & (tt < 0.2)] == -1.0)
+    assert np.all(accel[(tt > 0.2) & (tt < 0.4)] == 1.0)
+    # NSh − Sh of the upper edge (mm), one line per CSV CoM position, through the CSV's values
+    assert [ln.get_label() for ln in bottom.lines] == [f"{c:g}" for c in sorted(set(cn))]
+    for line in bottom.lines:
+        lt, diff = (np.asarray(a, dtype=float) for a in line.get_data())
+        at = cn == float(line.get_label())
+        want = (np.array(grid["nsh_v_max_mps"]) - np.array(grid["sh_v_max_mps"]))[at] / omega
+        got = np.interp(t[at], lt, diff)
+        assert got == pytest.approx(want * 1000.0, abs=1e-9), line.get_label()
+
+    # Fig. 3: one panel per sweep, a box per value, medians of the CSV's error_mm
+    sens = csv_columns(tmp_path / "fsr_sensitivity.csv")
+    sweeps = list(dict.fromkeys(sens["sweep"]))
+    assert len(fig_sens.axes) == len(sweeps) == 4
+    for ax, sweep in zip(fig_sens.axes, sweeps):
+        rows = [(v, e) for s, v, e in zip(sens["sweep"], sens["value"], sens["error_mm"])
+                if s == sweep]
+        values = list(dict.fromkeys(v for v, _ in rows))
+        assert [x.get_text() for x in ax.get_xticklabels()] == [f"{v:g}" for v in values]
+        want = [np.median([e for v, e in rows if v == value]) for value in values]
+        assert medians(ax) == pytest.approx(want, abs=1e-12), sweep
+
+    # Fig. 2C: our transcription's errors in µm, the first-order ones in mm
+    for ax, name, unit, scale in ((fig_verify.axes[0], "fsr_verify.csv", "µm", 1000.0),
+                                  (fig_verify.axes[1], "fsr_verify_first_order.csv", "mm", 1.0)):
+        ver = csv_columns(tmp_path / name)
+        errors = np.array(ver["error_mm"])
+        assert ax.get_title().endswith(f"max |error| {np.abs(errors).max() * scale:.3g} {unit}")
+        assert ax.get_ylabel().startswith(f"FSR error ({unit})")
+        assert [x.get_text() for x in ax.get_xticklabels()] == ["sim_i"]
+        assert [x.get_text() for x in ax.get_legend().get_texts()] == ["NSh", "Sh"]
+        models = np.array(ver["model"])
+        want = [np.median(errors[models == m]) * scale for m in ("nsh", "sh")]
+        assert medians(ax) == pytest.approx(want, rel=1e-9, abs=1e-15), name
 
 
 def test_verify_csv_columns_and_errors(tmp_path):
