@@ -9,10 +9,39 @@ from mos_monitor.model import ConfigurationError
 from mos_monitor.pipeline.settings import PARAMETERS, build_settings, check_value, default_values
 
 
+#: the defaults as the README documents them: the paper's subject (1.75 m, 70 kg, Winter's
+#: anthropometrics: -1 = derived), toe 0.20 m / heel 0.06 m and ±0.15 m sideways, NSh primary,
+#: the sagittal axis along lab x, the onset at the trigger, 50 ms platform timeout
+DOCUMENTED_DEFAULTS = {
+    "model": "nsh", "compare_models": True,
+    "subject.height": 1.75, "subject.mass": 70.0, "subject.leg_length": -1.0,
+    "subject.pendulum_length": -1.0, "subject.ankle_height": -1.0, "subject.feet_mass": -1.0,
+    "bos.forward": 0.20, "bos.backward": -0.06, "bos.left": 0.15, "bos.right": -0.15,
+    "bos.use_markers": False,
+    "axes.forward": "x", "axes.left": "y", "axes.enabled": ["sagittal"],
+    "lab_frame": "world", "profiles_file": "", "profile": "",
+    "onset.source": "trigger", "onset.velocity_threshold": 0.02,
+    "com.msg_type": "odometry", "com.velocity_cutoff": 6.0,
+    "platform.timeout": 0.05, "platform.max_wait": 0.03,
+    "trigger.max_offset": 10.0, "trigger.motion_check": 0.1,
+    "limits.position": 100.0, "limits.offset": 3.0, "limits.com_velocity": 10.0,
+    "limits.platform_velocity": 5.0,
+    "step.debounce_samples": 1, "qos.reliable": False, "diagnostics.period": 1.0,
+}
+
+
 def test_every_parameter_has_a_description_and_a_consistent_default():
+    """Each default is the documented one (of its documented type), and the check that accepts
+    it refuses a value below the parameter's minimum."""
+    assert default_values() == DOCUMENTED_DEFAULTS
     for spec in PARAMETERS:
         assert len(spec.description) > 15, spec.name
-        assert check_value(spec.name, spec.default) == spec.default
+        assert type(spec.default) is type(DOCUMENTED_DEFAULTS[spec.name]), spec.name
+        assert check_value(spec.name, spec.default) == DOCUMENTED_DEFAULTS[spec.name]
+        if spec.minimum is not None:
+            below = spec.minimum - (1 if spec.kind is int else 0.5)
+            with pytest.raises(ConfigurationError, match="below the minimum"):
+                check_value(spec.name, spec.kind(below))
 
 
 @pytest.mark.parametrize("name, value, words", [

@@ -18,7 +18,7 @@ from mos_monitor.replay import cli as replay_cli
 from mos_monitor.replay import bag as replay_one
 from mos_monitor.io import outbag
 from mos_monitor import replay
-from mos_monitor.model import MODELS, load_profiles
+from mos_monitor.model import MODELS
 from mos_monitor.pipeline.monitor import Monitor
 from mos_monitor.pipeline.settings import build_settings
 
@@ -137,11 +137,10 @@ def test_outputs_and_columns(replayed):
     assert "Hof" in text and "small_backward #1" in text and "small_backward #2" in text
 
 
-def test_the_figure_shows_the_first_trial(profiles_file, bags, replayed):
+def test_the_figure_shows_the_first_trial(bags, replayed):
     """Fig. 2A of trial 1: a PNG of the documented size that matplotlib reads back, drawn from
     the CSV's own margins on the threatened side and the bag's platform velocity."""
     from matplotlib.image import imread
-    from mos_monitor.replay.figure import AFTER_S, BEFORE_S
     out, _, drawn = replayed
     image = imread(out / "small_backward.png")
     assert image.shape == (660, 770, 4)                   # 7 x 6 in at 110 dpi, RGBA
@@ -149,9 +148,9 @@ def test_the_figure_shows_the_first_trial(profiles_file, bags, replayed):
     call = np.load(drawn / "small_backward.png.npz")
     assert str(call["title"]) == ("small_backward, trial 1: small_backward — forward margin")
     assert str(call["direction"]) == "forward"   # a backward translation throws the CoM forward
-    profile = load_profiles(profiles_file)["small_backward"]
-    lo, hi = profile.start - BEFORE_S, profile.end + AFTER_S
-    assert tuple(call["window"]) == (lo, hi)
+    # 1 s before the first acceleration (2.0 s) to 2 s after the last (2.6 s): figure.py
+    lo, hi = 1.0, 4.6
+    assert tuple(call["window"]) == pytest.approx((lo, hi), abs=1e-12)
     _, rows = read_csv(out / "small_backward.csv")
     shown = [r for r in rows if r["trial"] == "1" and lo <= float(r["t_trial_s"]) <= hi]
     want = np.array([[float(r["t_trial_s"])] + [float(r[f"{m}_margin_forward"]) for m in MODELS]

@@ -142,9 +142,12 @@ def test_undecompressable_chunk_is_skipped(mcap_file, zbag, tmp_path):
 
 
 def test_flipped_bytes_uncompressed(mcap_file, bag, tmp_path):
-    """Without compression or CRCs a flip inside message data cannot be seen by the container;
-    whatever it hits, the tool must finish with 0 (nothing detectably lost) or 3."""
-    for k, where in enumerate((0.3, 0.5, 0.8)):
+    """Without compression or CRCs a flip inside message data cannot be seen by the container.
+    The bag is the same every run, so what each flip hits is known: at 30 % and 50 % only
+    numbers inside messages (exit 0, every sample computed: undetectable), at 80 % a platform
+    message that no longer decodes (exit 3, named in the report)."""
+    outcomes = {0.3: replay.EXIT_OK, 0.5: replay.EXIT_OK, 0.8: replay.EXIT_SALVAGED}
+    for k, where in enumerate(outcomes):
         data = bytearray(mcap_file(bag).read_bytes())
         pos = int(len(data) * where)
         for i in range(pos, pos + 40):
@@ -152,8 +155,12 @@ def test_flipped_bytes_uncompressed(mcap_file, bag, tmp_path):
         bad = tmp_path / f"flip{k}.mcap"
         bad.write_bytes(bytes(data))
         code, text = run(bad, "-o", tmp_path / f"out{k}", "--no-figure")
-        assert code in (replay.EXIT_OK, replay.EXIT_SALVAGED), text
+        assert code == outcomes[where], (where, text)
         assert "Traceback" not in text
+        if code == replay.EXIT_OK:
+            assert "1300 CoM samples, 1300 computed" in text and "salvaged" not in text, text
+        else:
+            assert "/platform: 1 message could not be decoded (skipped)" in text, text
 
 
 @pytest.mark.parametrize("content, match", [

@@ -23,8 +23,9 @@ REPO = Path(__file__).resolve().parents[2]
 PROFILE = load_profiles(REPO / "config" / "perturbations.yaml")["small_backward"]
 #: a trigger stamp (ns) for trials tracked here
 TRIGGER_NS = 1_718_000_001_000_000_000
-#: the summary window of PROFILE: [first acceleration, last + 1 s]
-W0, W1 = PROFILE.start, PROFILE.end + 1.0
+#: the summary window of PROFILE: [first acceleration, last + 1 s]; small_backward's pulses
+#: span [2.0, 2.6] s (config/perturbations.yaml, Table 3)
+W0, W1 = 2.0, 3.6
 
 
 def tracked(index: int, times, margin: float = 0.05, step: bool = False, rejected: int = 0):
