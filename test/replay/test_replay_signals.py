@@ -33,7 +33,9 @@ where, argv = sys.argv[1], sys.argv[2:]
 main_pid = os.getpid()
 
 def hold():
-    print("holding", flush=True)
+    # one write (atomic on a pipe): two --jobs workers holding at once must not interleave
+    # "holding" and its newline into "holdingholding"
+    os.write(1, b"holding\n")
     time.sleep(600)
 
 if where == "figure":
@@ -67,10 +69,15 @@ def held(where: str, *args) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-c", HOLD, where, *map(str, args)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    for line in proc.stdout:
-        if line.strip() == "holding":
-            return proc
-    raise AssertionError(f"replay ended before holding: {proc.wait()} {proc.stderr.read()}")
+    try:
+        for line in proc.stdout:
+            if line.strip() == "holding":
+                return proc
+        raise AssertionError(f"replay ended before holding: {proc.wait()} {proc.stderr.read()}")
+    except BaseException:       # also the per-test timeout: leave no process group behind
+        if not group_is_gone(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+        raise
 
 
 def group_is_gone(pgid: int) -> bool:
