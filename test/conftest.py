@@ -4,6 +4,20 @@ ROS tests talk over DDS. Each pytest session takes a ROS_DOMAIN_ID of its own (u
 already set one, as .ci/run does) and limits discovery to this machine, so that parallel test
 runs on one host never see each other's topics (docs/performance.md: 136 of 137 messages
 crossed between two processes on the default domain).
+
+The tests are laid out like the package (test/model, pipeline, io, ros, replay, simulate, fsr;
+package-level tests here). What several of them share is a fixture of this file, never an
+import of another test module:
+
+* the repository and its files: ``repo``, ``profiles_file``, ``typestore``, ``sample_messages``;
+* bags in the shapes other tools write: ``write_rosbag2``, ``write_mcap``, ``write_rosbags``,
+  ``mcap_messages``, ``mcap_layout``;
+* small synthetic trial bags: ``write_trial_bag``, ``trial_t0``, ``odometry_cdr``,
+  ``mcap_file``, ``sha256``;
+* ROS: ``ros_context``, ``start_node`` (the node in its own process), ``ros_driver`` (a
+  test-side node; both closed at the end of the test, ``module_*`` variants at the end of the
+  module), ``node_env``, ``venv_python``, ``write_params``, ``params_file_values``,
+  ``odometry``, ``trigger``, ``reliable_qos``, ``parse_diagnostics``.
 """
 
 from __future__ import annotations
