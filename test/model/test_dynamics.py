@@ -115,8 +115,8 @@ def raw_torque_model(subject: Subject, mu: float, shear: bool):
 
 
 def _shipped():
-    repo = __import__("pathlib").Path(__file__).resolve().parents[1]
-    profiles = load_profiles(repo / "config" / "perturbations.yaml")
+    profiles = load_profiles(
+        __import__("pathlib").Path(__file__).resolve().parents[2] / "config" / "perturbations.yaml")
     out = []
     for name, prof in profiles.items():
         for axis, sched in prof.axes.items():

@@ -11,6 +11,7 @@ time, in log-time order.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 from pathlib import Path
@@ -25,7 +26,7 @@ from mos_monitor import simulate as sim
 from mos_monitor.io import cdr
 from mos_monitor.model import all_constants, axis_margins, MODELS, STATIONARY
 from mos_monitor.pipeline.settings import build_settings
-from test_replay_bags import odometry_cdr, TS
+
 
 S = 1_000_000_000
 MS = 1_000_000
@@ -55,12 +56,15 @@ def com_state(t):
     return px + 0.06 + 0.01 * np.sin(3.0 * t), pv + 0.03 * np.cos(3.0 * t)
 
 
-def write_bag(path: Path, com_stamps, platform_stamps, com_log, platform_log, *,
-              platform_offset_ns: int = 0, trigger_log=T0 + 2 * MS) -> Path:
-    """Write a bag in log-time order.
+@pytest.fixture
+def write_bag(typestore, odometry_cdr):
+    """Return ``write(path, com_stamps, platform_stamps, com_log, platform_log, ...)``."""
+    return functools.partial(_write_bag, typestore, odometry_cdr)
 
-    The platform's stamps may carry a driver clock offset.
-    """
+
+def _write_bag(typestore, odometry_cdr, path: Path, com_stamps, platform_stamps, com_log,
+               platform_log, *, platform_offset_ns: int = 0, trigger_log=T0 + 2 * MS) -> Path:
+    """A bag in log-time order. The platform's stamps may carry a driver clock offset."""
     msgs = [(int(trigger_log), 2, "/trial_start", cdr.encode_header(T0, PROFILE))]
     for s, log in zip(platform_stamps, platform_log):
         x, v = platform_state((s - platform_offset_ns - T0) / S)
@@ -74,7 +78,7 @@ def write_bag(path: Path, com_stamps, platform_stamps, com_log, platform_log, *,
     msgs.sort(key=lambda m: (m[0], m[1]))
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    conns = {t: writer.add_connection(t, ty, typestore=TS) for t, ty in (
+    conns = {t: writer.add_connection(t, ty, typestore=typestore) for t, ty in (
         ("/trial_start", "std_msgs/msg/Header"), ("/platform", "nav_msgs/msg/Odometry"),
         ("/com", "nav_msgs/msg/Odometry"))}
     for log, _, topic, raw in msgs:
@@ -163,7 +167,7 @@ CASES = ["platform first", "com first", "jitter", "stamp jitter", "clock offset"
 
 
 @pytest.mark.parametrize("kind", CASES)
-def test_replay_uses_the_platform_at_the_com_stamp(tmp_path, kind):
+def test_replay_uses_the_platform_at_the_com_stamp(write_bag, tmp_path, kind):
     com, platform, com_log, platform_log, offset = stream_case(kind)
     bag = write_bag(tmp_path / "trial", com, platform, com_log, platform_log,
                     platform_offset_ns=offset)
@@ -177,7 +181,7 @@ def test_replay_uses_the_platform_at_the_com_stamp(tmp_path, kind):
     assert_rows_match(rows, want, com)
 
 
-def test_every_arrival_order_gives_the_same_numbers(tmp_path):
+def test_every_arrival_order_gives_the_same_numbers(write_bag, tmp_path):
     results = []
     for kind in ("platform first", "com first", "jitter"):
         com, platform, com_log, platform_log, _ = stream_case(kind)
@@ -188,7 +192,7 @@ def test_every_arrival_order_gives_the_same_numbers(tmp_path):
     assert results[0] == results[1] == results[2]          # bit for bit, as text
 
 
-def test_a_platform_stream_that_stops_is_extrapolated_then_stale_and_said(tmp_path):
+def test_a_platform_stream_that_stops_is_extrapolated_then_stale_and_said(write_bag, tmp_path):
     com, platform, com_log, platform_log, _ = stream_case("com first")
     keep = platform < T0 + 2 * S                   # the platform driver dies mid-trial
     bag = write_bag(tmp_path / "trial", com, platform[keep], com_log, platform_log[keep])
@@ -209,7 +213,7 @@ def test_a_platform_stream_that_stops_is_extrapolated_then_stale_and_said(tmp_pa
     assert_rows_match(rows[:int(np.sum(good))], want, com[good])
 
 
-def test_a_com_stream_without_platform_is_unusable_and_says_why(tmp_path):
+def test_a_com_stream_without_platform_is_unusable_and_says_why(write_bag, tmp_path):
     com, _, com_log, _, _ = stream_case("jitter")
     bag = write_bag(tmp_path / "trial", com, [], com_log, [])
     code, rows, text = replay_csv(bag, tmp_path / "out")
@@ -265,7 +269,7 @@ def test_simulated_fast_platform_stream_off_the_mocap_ticks(tmp_path):
 
 def test_the_shipped_bags_are_recorded_in_varying_order():
     for name in sim.SAMPLE_BAGS:
-        bag = sim.read_trial_bag(Path(__file__).resolve().parents[1] / "bags" / name)
+        bag = sim.read_trial_bag(Path(__file__).resolve().parents[2] / "bags" / name)
         com_log = np.array(bag.log_times["/com"])
         platform_log = np.array(bag.log_times["/platform"])
         com_first = np.mean(com_log < platform_log)

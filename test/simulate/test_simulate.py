@@ -18,7 +18,7 @@ from mos_monitor.model import (
     all_constants, AXES, axis_margins, AxisSchedule, com_trajectory, load_profiles, Pulse, Subject,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BAGS = REPO / "bags"
 SAGITTAL_TRIALS = ("small_forward", "small_backward", "large_forward", "large_backward")
 

@@ -20,7 +20,9 @@ import pytest
 from mos_monitor import replay
 from mos_monitor.io import atomic, children, csvout
 from mos_monitor.replay import figure
-from test_replay_bags import REPO, write_trial_bag
+
+REPO = Path(__file__).resolve().parents[2]
+
 
 #: replay.main in a child process whose figure child or CSV writer child (``sys.argv[1]``)
 #: says so on stdout and then blocks, so that a signal reliably finds it at work; for ``worker``
@@ -34,7 +36,9 @@ where, argv = sys.argv[1], sys.argv[2:]
 main_pid = os.getpid()
 
 def hold():
-    print("holding", flush=True)
+    # one write (atomic on a pipe): two --jobs workers holding at once must not interleave
+    # "holding" and its newline into "holdingholding"
+    os.write(1, b"holding\n")
     time.sleep(600)
 
 if where == "figure":
@@ -57,7 +61,7 @@ sys.exit(replay.main(argv))
 
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory) -> Path:
+def bag(write_trial_bag, tmp_path_factory) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("signals") / "trial", "large_backward",
                            trial_s=5.0)
 
@@ -68,10 +72,15 @@ def held(where: str, *args) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-c", HOLD, where, *map(str, args)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    for line in proc.stdout:
-        if line.strip() == "holding":
-            return proc
-    raise AssertionError(f"replay ended before holding: {proc.wait()} {proc.stderr.read()}")
+    try:
+        for line in proc.stdout:
+            if line.strip() == "holding":
+                return proc
+        raise AssertionError(f"replay ended before holding: {proc.wait()} {proc.stderr.read()}")
+    except BaseException:       # also the per-test timeout: leave no process group behind
+        if not group_is_gone(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+        raise
 
 
 def group_is_gone(pgid: int) -> bool:
@@ -106,7 +115,7 @@ def test_stopped_while_a_child_is_at_work(bag, tmp_path, where, sig, to_group, s
     assert list(out.iterdir()) == []          # no output, no temporary, no lock
 
 
-def test_sigterm_with_jobs_stops_the_workers_and_leaves_nothing(tmp_path):
+def test_sigterm_with_jobs_stops_the_workers_and_leaves_nothing(write_trial_bag, tmp_path):
     bags = [write_trial_bag(tmp_path / "in" / f"b{k}", "small_backward", trial_s=3.0)
             for k in range(2)]
     out = tmp_path / "out"
