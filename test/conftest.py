@@ -438,13 +438,13 @@ def _write_trial_bag(path: Path, profile: str = "small_backward", *, trials: int
 
 
 def _mcap_file(bag: Path) -> Path:
-    """The .mcap file of a bag directory written by the ``write_trial_bag`` fixture."""
+    """Return the .mcap file of a bag directory written by the ``write_trial_bag`` fixture."""
     return next(bag.glob("*.mcap"))
 
 
 @pytest.fixture(scope="session")
 def trial_t0() -> int:
-    """The log time (ns) at which bags of ``write_trial_bag`` start (lead_s before a trigger)."""
+    """Return the log time (ns) at which ``write_trial_bag``'s bags start (lead_s before)."""
     return TRIAL_T0
 
 
@@ -472,8 +472,10 @@ def mcap_file():
 
 @pytest.fixture(scope="session")
 def sha256():
-    """Return ``checksum(path)``: of a file, or of every file of a directory (to show that an
-    input was never modified)."""
+    """Return ``checksum(path)``: of a file, or of every file of a directory.
+
+    To show that an input was never modified.
+    """
     return _sha256
 
 
@@ -525,8 +527,11 @@ def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _write_params(path: Path, flat: Mapping[str, Any], node_name: str = "mos_monitor") -> Path:
-    """A ``--params-file`` for ``node_name``. Written as JSON (valid YAML) so that every string is
-    quoted: rcl reads a bare ``y`` as a boolean."""
+    """Write a ``--params-file`` for ``node_name``.
+
+    Written as JSON (valid YAML) so that every string is quoted: rcl reads a bare ``y`` as a
+    boolean.
+    """
     path.write_text(json.dumps({node_name: {"ros__parameters": _nest(flat)}}, indent=1))
     return path
 
@@ -538,8 +543,10 @@ def _params_file_values(path: str) -> tuple:
 
 
 def _params_file_values_dict(path: Path | str) -> dict[str, Any]:
-    """Every parameter value node ``mos_monitor`` gets from the params file ``path``, read by
-    rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`)."""
+    """Return every parameter value node ``mos_monitor`` gets from the params file ``path``.
+
+    Read by rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`).
+    """
     return {k: (list(v) if isinstance(v, list) else v)
             for k, v in _params_file_values(str(path))}
 
@@ -569,7 +576,7 @@ class NodeProcess:
         return cls(cmd, workdir, env)
 
     def output(self) -> str:
-        """stdout and stderr so far (rcutils logs go to stderr)."""
+        """Return stdout and stderr so far (rcutils logs go to stderr)."""
         self._out.flush()
         self._err.flush()
         return (self.stdout_path.read_text(errors="replace")
@@ -687,8 +694,11 @@ class TestRos:
 
     def wait_matched(self, publishers: Iterable[Any] = (), collectors: Iterable[Collector] = (),
                      timeout: float = 20.0) -> None:
-        """Discovery in both directions: every publisher has a subscriber and every
-        subscription a publisher; then a short settle for the remote side's matching."""
+        """Wait for discovery in both directions.
+
+        Every publisher has a subscriber and every subscription a publisher; then a short
+        settle for the remote side's matching.
+        """
         publishers, collectors = list(publishers), list(collectors)
 
         def matched() -> bool:
@@ -740,7 +750,7 @@ class Status:
 
 
 def _parse_diagnostics(array: Any) -> dict[str, Status]:
-    """A DiagnosticArray → {status name: Status(level, message, {key: value})}."""
+    """Return a DiagnosticArray as {status name: Status(level, message, {key: value})}."""
     return {s.name: Status(s.level[0] if isinstance(s.level, bytes) else int(s.level),
                            s.message, {kv.key: kv.value for kv in s.values})
             for s in array.status}
@@ -748,7 +758,7 @@ def _parse_diagnostics(array: Any) -> dict[str, Status]:
 
 @pytest.fixture(scope="session")
 def venv_python() -> Path:
-    """This venv's own Python, for every child process (never another venv's interpreter)."""
+    """Return this venv's own Python, for every child process (never another venv's)."""
     return VENV_PYTHON
 
 
@@ -774,8 +784,10 @@ def write_params():
 
 @pytest.fixture(scope="session")
 def params_file_values():
-    """Return ``values(path)``: what node ``mos_monitor`` gets from a params file, read by rcl
-    as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`)."""
+    """Return ``values(path)``: what node ``mos_monitor`` gets from a params file.
+
+    Read by rcl as the node and the replay read it (:func:`mos_monitor.ros.rosconfig.read`).
+    """
     return _params_file_values_dict
 
 
@@ -863,6 +875,5 @@ def trigger():
 
 @pytest.fixture(scope="session")
 def parse_diagnostics():
-    """Return ``parse(array)``: a DiagnosticArray as {status name: Status(level, message,
-    {key: value})}."""
+    """Return ``parse(array)``: a DiagnosticArray as {name: Status(level, message, values)}."""
     return _parse_diagnostics

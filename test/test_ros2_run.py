@@ -135,8 +135,10 @@ def test_ros2_run_resolution_and_a_live_trial(node_env, odometry, params_file_va
 
 
 def test_installed_fsr_executable(node_env, install, tmp_path):
-    """``ros2 run mos_monitor fsr`` resolves to lib/mos_monitor/fsr, which runs from the install
-    tree with the installed configuration (params file, profiles and fsr_profiles.yaml)."""
+    """``ros2 run mos_monitor fsr`` resolves to lib/mos_monitor/fsr and runs from the install.
+
+    It runs with the installed configuration (params file, profiles and fsr_profiles.yaml).
+    """
     prefix = install / "mos_monitor"
     exe = prefix / "lib" / "mos_monitor" / "fsr"
     assert exe.is_file() and os.access(exe, os.X_OK)

@@ -1,5 +1,7 @@
-"""The per-test timeout (pytest-timeout, ``timeout`` in pytest.ini): a hung test fails instead
-of holding the run until CI's own limit."""
+"""The per-test timeout (pytest-timeout, ``timeout`` in pytest.ini).
+
+A hung test fails instead of holding the run until CI's own limit.
+"""
 
 from __future__ import annotations
 
@@ -13,8 +15,10 @@ def test_the_suite_runs_with_a_per_test_timeout(request):
 
 
 def test_a_hung_test_fails_with_a_timeout(tmp_path):
-    """A test that sleeps far beyond its limit (``timeout = 1``, set as pytest.ini sets ours)
-    fails as a timeout after about a second, and the tests after it still run."""
+    """A test that sleeps far beyond its limit fails as a timeout, and the next still runs.
+
+    The limit is ``timeout = 1``, set as pytest.ini sets ours; it fails after about a second.
+    """
     (tmp_path / "pytest.ini").write_text("[pytest]\ntimeout = 1\n")
     (tmp_path / "test_hangs.py").write_text(
         "import time\n\n\n"

@@ -17,7 +17,7 @@ The wire format (OMG XCDR1 as ROS 2 uses it):
 The fast path handles little-endian CDR. Anything else (big-endian data, or bytes that do not
 parse) goes to rosbags' deserializer for that type; if that fails too, :class:`CdrError` is
 raised with a reason. The decoders are tested against rosbags on random messages
-(``test/test_cdr.py``).
+(``test/io/test_cdr.py``).
 
 Decoders return plain tuples, stamps as integer nanoseconds (``sec·10⁹ + nanosec``)::
 

@@ -75,11 +75,12 @@ def test_map_of_a_frontal_profile_uses_the_lateral_bounds(tmp_path, defaults):
 
 @pytest.fixture
 def drawn(monkeypatch):
-    """The matplotlib Figures the fsr figures draw, kept open instead of closed after saving."""
+    """Keep the matplotlib Figures the fsr figures draw open instead of closed after saving."""
     figs = []
     real = figures._pyplot
 
     class KeepOpen:
+
         def __init__(self, plt):
             self._plt = plt
 
@@ -97,7 +98,7 @@ def drawn(monkeypatch):
 
 
 def csv_columns(path) -> dict:
-    """A CSV as {column: list of values} (numbers as floats where they parse)."""
+    """Return a CSV as {column: list of values} (numbers as floats where they parse)."""
     header, rows = read_csv(path)
 
     def value(text):
@@ -109,7 +110,7 @@ def csv_columns(path) -> dict:
 
 
 def assert_png_of(path, fig) -> None:
-    """The PNG is the figure at figures.DPI, and not blank."""
+    """Assert that the PNG is the figure at figures.DPI, and not blank."""
     from matplotlib.image import imread
     image = imread(path)
     width, height = fig.get_size_inches() * figures.DPI
@@ -118,16 +119,19 @@ def assert_png_of(path, fig) -> None:
 
 
 def medians(ax) -> list[float]:
-    """The median lines of a boxplot axes, left to right (black, horizontal, box-wide)."""
+    """Return the median lines of a boxplot axes, left to right (black, horizontal, box-wide)."""
     lines = [ln for ln in ax.lines if ln.get_color() == "k" and len(ln.get_xdata()) == 2
              and ln.get_ydata()[0] == ln.get_ydata()[1]]
     return [ln.get_ydata()[0] for ln in sorted(lines, key=lambda ln: ln.get_xdata()[0])]
 
 
 def test_every_command_writes_its_figure(tmp_path, drawn):
-    """Each figure shows its CSV's numbers: Fig. 2B the map's grid points and NSh − Sh edge
-    difference, and condition i's pulses (Table 3: −1 then +1 m/s², 0.2 s each); Fig. 3 and
-    Fig. 2C the medians of the CSV's errors per sweep value and per model."""
+    """Each figure shows its CSV's numbers.
+
+    Fig. 2B the map's grid points and NSh − Sh edge difference, and condition i's pulses
+    (Table 3: −1 then +1 m/s², 0.2 s each); Fig. 3 and Fig. 2C the medians of the CSV's errors
+    per sweep value and per model.
+    """
     assert run("map", "--profile", "sim_i", "-o", str(tmp_path), "-q")[0] == 0
     assert run("sensitivity", "--points", "5", "-o", str(tmp_path), "-q")[0] == 0
     assert run("verify", "--profile", "sim_i", *SMALL, "--first-order", "-o", str(tmp_path),

@@ -17,6 +17,7 @@ DOP853 at rtol = 1e-10, atol = 1e-12.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -116,7 +117,7 @@ def raw_torque_model(subject: Subject, mu: float, shear: bool):
 
 def _shipped():
     profiles = load_profiles(
-        __import__("pathlib").Path(__file__).resolve().parents[2] / "config" / "perturbations.yaml")
+        Path(__file__).resolve().parents[2] / "config" / "perturbations.yaml")
     out = []
     for name, prof in profiles.items():
         for axis, sched in prof.axes.items():

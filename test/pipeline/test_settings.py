@@ -33,8 +33,10 @@ DOCUMENTED_DEFAULTS = {
 
 
 def test_every_parameter_has_a_description_and_a_consistent_default():
-    """Each default is the documented one (of its documented type), and the check that accepts
-    it refuses a value below the parameter's minimum."""
+    """Each default is the documented one (of its documented type).
+
+    And the check that accepts it refuses a value below the parameter's minimum.
+    """
     assert default_values() == DOCUMENTED_DEFAULTS
     for spec in PARAMETERS:
         assert len(spec.description) > 15, spec.name

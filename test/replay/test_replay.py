@@ -55,8 +55,10 @@ def bits(x: float) -> bytes:
 
 @pytest.fixture(scope="session")
 def reference_samples(params_file_values, typestore):
-    """Return ``reference_samples(bag, overrides=None, ...)``: what a Monitor fed from rosbags'
-    own reader and deserializer computes (independent of bagread/cdr)."""
+    """Return a function of (bag, overrides=None, ...) giving a Monitor's samples.
+
+    The Monitor is fed from rosbags' own reader and deserializer (independent of bagread/cdr).
+    """
     return functools.partial(_reference_samples, params_file_values, typestore)
 
 
@@ -207,7 +209,7 @@ def test_csv_is_bit_identical_to_monitor(reference_samples, bags, replayed):
 
 @pytest.fixture(scope="session")
 def output_bag(typestore):
-    """Return ``output_bag(path)``: every output bag message, {topic: [values]}."""
+    """Return a function of a path giving every output bag message, {topic: [values]}."""
     return functools.partial(_output_bag, typestore)
 
 

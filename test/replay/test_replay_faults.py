@@ -45,13 +45,16 @@ def zbag(write_trial_bag, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def salvaged_reference(params_file_values):
-    """Return ``salvaged_reference(path)``: what salvage should compute, from mcap's reader."""
+    """Return a function of a path giving what salvage should compute, from mcap's reader."""
     return functools.partial(_salvaged_reference, params_file_values)
 
 
 def _salvaged_reference(params_file_values, path: Path) -> list[tuple[int, str]]:
-    """(stamp_ns, nsh margin min) per computed sample, from mcap's non-seeking reader over
-    every complete chunk, in log-time order, through a Monitor."""
+    """Return (stamp_ns, nsh margin min) per computed sample.
+
+    From mcap's non-seeking reader over every complete chunk, in log-time order, through a
+    Monitor.
+    """
     msgs = []
     with open(path, "rb") as f:
         try:
@@ -145,9 +148,11 @@ def test_undecompressable_chunk_is_skipped(mcap_file, zbag, tmp_path):
 
 def test_flipped_bytes_uncompressed(mcap_file, bag, tmp_path):
     """Without compression or CRCs a flip inside message data cannot be seen by the container.
+
     The bag is the same every run, so what each flip hits is known: at 30 % and 50 % only
     numbers inside messages (exit 0, every sample computed: undetectable), at 80 % a platform
-    message that no longer decodes (exit 3, named in the report)."""
+    message that no longer decodes (exit 3, named in the report).
+    """
     outcomes = {0.3: replay.EXIT_OK, 0.5: replay.EXIT_OK, 0.8: replay.EXIT_SALVAGED}
     for k, where in enumerate(outcomes):
         data = bytearray(mcap_file(bag).read_bytes())

@@ -31,7 +31,7 @@ W0, W1 = 2.0, 3.6
 
 
 def tracked(index: int, times, margin: float = 0.05, step: bool = False, rejected: int = 0):
-    """A finished trial of PROFILE whose samples (at ``times``) all have ξmin = ``margin``."""
+    """Return a finished trial of PROFILE whose samples (at ``times``) have ξmin = ``margin``."""
     tracker = TrialTracker("b", index, TRIGGER_NS, PROFILE, "nsh")
     for t in times:
         tracker.add(float(t), [margin, 1.0 if step else 0.0] * len(MODELS))

@@ -64,7 +64,7 @@ def write_bag(typestore, odometry_cdr):
 
 def _write_bag(typestore, odometry_cdr, path: Path, com_stamps, platform_stamps, com_log,
                platform_log, *, platform_offset_ns: int = 0, trigger_log=T0 + 2 * MS) -> Path:
-    """A bag in log-time order. The platform's stamps may carry a driver clock offset."""
+    """Write a bag in log-time order; the platform's stamps may carry a driver clock offset."""
     msgs = [(int(trigger_log), 2, "/trial_start", cdr.encode_header(T0, PROFILE))]
     for s, log in zip(platform_stamps, platform_log):
         x, v = platform_state((s - platform_offset_ns - T0) / S)

@@ -233,8 +233,11 @@ PROCESS_CASES = [name for name, case in CASES.items() if case.error] + [
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PROCESS_CASES)
 def test_the_node_process_gives_that_verdict(start_node, name, tmp_path):
-    """``python -m mos_monitor.ros.node`` (what the console entry runs): exit 2 and the replay's
-    line for a bad configuration; "ready" and exit 0 on SIGINT for a good one."""
+    """``python -m mos_monitor.ros.node`` (what the console entry runs) gives that verdict.
+
+    Exit 2 and the replay's line for a bad configuration; "ready" and exit 0 on SIGINT for a
+    good one.
+    """
     case = CASES[name]
     args, _ = command_line(case, tmp_path)
     expected = replay_verdict(args)

@@ -283,8 +283,8 @@ def test_late_subscriber_sees_the_current_step_state(reliable_qos, ros_driver, r
     rig.stamp += 50 * DT          # a fresh stretch, no faster than the receive clock
     rig.lockstep(rig.stamp)
     assert rig.out["/mos_monitor/step_predicted"].last.data is True
-    assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(0.10 - OFFSET[0],
-                                                                            abs=1e-9)
+    assert rig.out["/mos_monitor/margin/forward"].last.data == pytest.approx(
+        0.10 - OFFSET[0], abs=1e-9)
     late = ros_driver("late_subscriber")
     try:
         flag = late.collect(Bool, "/mos_monitor/step_predicted", reliable_qos(1, True))

@@ -38,8 +38,10 @@ DT = 10_000_000
 
 @pytest.fixture(scope="session")
 def raw(odometry, trigger):
-    """What the node's raw subscriptions receive: ``raw.odometry(...)`` (Odometry) and
-    ``raw.header(...)`` (the trial_start Header), serialized."""
+    """Return builders of what the node's raw subscriptions receive, serialized.
+
+    ``raw.odometry(...)`` (Odometry) and ``raw.header(...)`` (the trial_start Header).
+    """
     return SimpleNamespace(
         odometry=lambda *args, **kwargs: serialize_message(odometry(*args, **kwargs)),
         header=lambda *args, **kwargs: serialize_message(trigger(*args, **kwargs)))

@@ -57,8 +57,11 @@ def last_inputs(parse_diagnostics, ros, diag, predicate, what: str):
 
 
 def test_one_shot_triggers_from_reliable_publishers_all_arrive(parse_diagnostics, trigger, live):
-    """As ``ros2 topic pub --once -w 1`` sends them: a new publisher, wait for the match,
-    publish once, go. A best-effort subscription lost 10-35 % of these."""
+    """Send triggers as ``ros2 topic pub --once -w 1`` sends them.
+
+    A new publisher, wait for the match, publish once, go. A best-effort subscription lost
+    10-35 % of these.
+    """
     proc, ros = live
     diag = ros.collect(DiagnosticArray, "/diagnostics")
     ros.wait_matched(collectors=[diag])

@@ -1,5 +1,8 @@
-"""The node process: Ctrl-C and SIGTERM stop it with exit code 0 and no traceback, on both
-executors; an invalid configuration ends it with exit code 2 and one line naming the parameter."""
+"""The node process: how signals and an invalid configuration end it.
+
+Ctrl-C and SIGTERM stop it with exit code 0 and no traceback, on both executors; an invalid
+configuration ends it with exit code 2 and one line naming the parameter.
+"""
 
 from __future__ import annotations
 
@@ -18,9 +21,11 @@ REPO_CONFIG = "config/mos_monitor.yaml"
 @pytest.mark.parametrize("executor", ["events", "single"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_stops_the_node_cleanly(start_node, tmp_path, repo, executor, sig):
-    """Exit code 0 (documented for Ctrl-C and SIGTERM) and no traceback. How fast it stops is
-    not timed here (a loaded 2-core machine says nothing about it): ``stop`` fails the test if
-    the node has not ended 30 s after the signal."""
+    """Exit code 0 (documented for Ctrl-C and SIGTERM) and no traceback.
+
+    How fast it stops is not timed here (a loaded 2-core machine says nothing about it):
+    ``stop`` fails the test if the node has not ended 30 s after the signal.
+    """
     proc = start_node(tmp_path, ["--params-file", str(repo / REPO_CONFIG)], executor=executor)
     try:
         proc.wait_ready()

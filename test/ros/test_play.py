@@ -30,8 +30,7 @@ BAG = REPO / "bags" / "small_backward"
 
 @pytest.fixture(scope="session")
 def run_replay(venv_python, node_env):
-    """Return ``run_replay(bag, out)``: the CSV rows of ``replay`` run on ``bag`` in its own
-    process."""
+    """Return a function of (bag, out) giving the CSV rows of ``replay`` run in its own process."""
     return functools.partial(_run_replay, venv_python, node_env)
 
 
@@ -101,7 +100,7 @@ def test_play_into_the_live_node_matches_replay(venv_python, node_env, reliable_
 
 @pytest.fixture(scope="session")
 def run_play(venv_python, node_env):
-    """Return ``run_play(*args, timeout=60)``: ``play`` run to its end in its own process."""
+    """Return a function that runs ``play`` to its end in its own process."""
     return functools.partial(_run_play, venv_python, node_env)
 
 
@@ -171,14 +170,12 @@ def test_play_refuses_missing_topics_and_unreadable_bags(run_play, tmp_path):
 
 @pytest.fixture(scope="session")
 def damaged_bags(write_trial_bag, mcap_file, trial_t0):
-    """Return ``damaged_bags(root)``: bags that replay salvages with exit 3, each in its own
-    way."""
+    """Return a function of a folder that writes bags replay salvages with exit 3."""
     return functools.partial(_damaged_bags, write_trial_bag, mcap_file, trial_t0)
 
 
 def _damaged_bags(write_trial_bag, mcap_file, trial_t0, root: Path) -> dict[str, Path]:
     """Bags that replay salvages with exit 3, each in its own way."""
-    from mos_monitor.io import cdr
     bags = {}
     # damage the container cannot see: messages that do not decode (a flipped bit in an
     # unchecked chunk, a recorder bug), in the middle of the trial
@@ -210,8 +207,10 @@ def test_play_exits_3_on_a_bag_replay_reports_damaged(damaged_bags, run_play, tm
 
 
 def test_play_shortens_a_gap_in_the_bag_and_says_so(run_play, trial_t0, write_trial_bag, tmp_path):
-    """A recorder paused for ten minutes between two trials: played as --max-gap seconds
-    (default 5), with a warning, instead of half a minute of silence at --rate 20."""
+    """A recorder paused for ten minutes between two trials is played as --max-gap seconds.
+
+    That is 5 s by default, with a warning, instead of half a minute of silence at --rate 20.
+    """
     from mos_monitor.io import cdr
     later = trial_t0 + 600 * 10**9
     bag = write_trial_bag(tmp_path / "paused", "small_backward", trial_s=2.0, extra=[
@@ -252,9 +251,11 @@ def test_gaps_shortened_skipped_or_kept(capsys):
 
 
 def test_play_stops_cleanly_on_sigint(venv_python, node_env, tmp_path):
-    """Ctrl-C mid-bag: exit 0 (documented), the count of what went out (fewer than the bag's
-    messages: it stopped, not finished), no traceback. The timeout only guards against a hang:
-    a loaded 2-core machine says nothing about how promptly it stops."""
+    """Ctrl-C mid-bag: exit 0 (documented), the count of what went out, no traceback.
+
+    Fewer than the bag's messages went out: it stopped, not finished. The timeout only guards
+    against a hang: a loaded 2-core machine says nothing about how promptly it stops.
+    """
     import re
     import signal
 

@@ -95,7 +95,7 @@ def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
 
 @pytest.fixture(scope="session")
 def replay_outputs(typestore):
-    """Return ``replay_outputs(path)``: the values of every topic of replay's output bag."""
+    """Return a function of a path giving the values of every topic of replay's output bag."""
     return functools.partial(_replay_outputs, typestore)
 
 
@@ -145,8 +145,10 @@ def test_node_callbacks_equal_replay_on_the_sample_bags(check_node_equals_replay
 
 @pytest.fixture(scope="session")
 def check_node_equals_replay(params_file_values, replay_outputs):
-    """Return ``check(tmp_path, bag, profile, extra)``: replay and the node's callbacks give
-    bit-identical values on every output topic."""
+    """Return a check of (tmp_path, bag, profile, extra) that replay equals the node.
+
+    Replay and the node's callbacks must give bit-identical values on every output topic.
+    """
     return functools.partial(_check_node_equals_replay, params_file_values, replay_outputs)
 
 
