@@ -81,7 +81,9 @@ def _read_metadata(path: Path) -> tuple[Optional[dict], str]:
         return None, ("no metadata.yaml (the recorder did not shut down cleanly, or the bag "
                       "was copied without it)")
     try:
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)      # libyaml where there
+        info = yaml.load(meta.read_text(encoding="utf-8"), Loader=loader)  # noqa: S506 - safe
+        info = info["rosbag2_bagfile_information"]
         if not isinstance(info, dict):
             raise TypeError("not a mapping")
         return info, ""

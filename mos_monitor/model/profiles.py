@@ -31,6 +31,9 @@ _PULSE_KEYS = {"start", "end", "accel"}
 _AXIS_KEYS = {"pulses", "waveform"}
 _WAVEFORM_KEYS = {"times", "accels"}
 
+#: PyYAML's safe loader, in C (libyaml) where the wheel has it: the same documents, faster.
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 
 def _mapping(field: str, value: Any) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
@@ -111,7 +114,7 @@ def load_profiles(path: str | Path) -> dict[str, PerturbationProfile]:
         raise ConfigurationError(str(path),
                                  f"cannot read the profiles file: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=SAFE_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise ConfigurationError(str(path), f"not valid YAML: {exc}") from None
     try:

@@ -226,12 +226,19 @@ class Monitor(TrialControl):
             self._fault("platform_frame", stamp_ns, f"frame_id {frame_id!r}, expected "
                         f"{self._lab_frame!r}")
             return False
-        if not _finite(position, velocity):
-            self._fault("platform_nonfinite", stamp_ns)
-            return False
-        if self._implausible("platform_implausible", stamp_ns, position, velocity,
-                             self._max_platform_velocity, "limits.platform_velocity"):
-            return False
+        p0, p1, p2 = position
+        v0, v1, v2 = velocity
+        lim, vlim = self._max_position, self._max_platform_velocity
+        # one chain of comparisons for the usual sample (NaN and inf fail it too); only a
+        # sample that fails it goes through the checks that say what is wrong
+        if not (-lim <= p0 <= lim and -lim <= p1 <= lim and -lim <= p2 <= lim
+                and -vlim <= v0 <= vlim and -vlim <= v1 <= vlim and -vlim <= v2 <= vlim):
+            if not _finite(position, velocity):
+                self._fault("platform_nonfinite", stamp_ns)
+                return False
+            if self._implausible("platform_implausible", stamp_ns, position, velocity,
+                                 vlim, "limits.platform_velocity"):
+                return False
         guard = self._platform_guard
         previous = guard.stamp_ns
         verdict = guard.check(stamp_ns, now)
@@ -249,9 +256,8 @@ class Monitor(TrialControl):
                 # the old samples are ahead of the new time line: what waits needs them
                 self.flush()
                 self._track.clear()
-        pos = (float(position[0]), float(position[1]), float(position[2]))
-        vel = (float(velocity[0]), float(velocity[1]), float(velocity[2]))
-        self._track.add(stamp_ns, pos, vel)
+        vel = (float(v0), float(v1), float(v2))
+        self._track.add(stamp_ns, (float(p0), float(p1), float(p2)), vel)
         if self._onset_from_platform:
             self._follow_onset(stamp_ns, vel)
         elif self._lost_trigger is not None:
@@ -312,13 +318,22 @@ class Monitor(TrialControl):
             self._fault("com_frame", stamp_ns, f"frame_id {frame_id!r}, expected "
                         f"{self._lab_frame!r}")
             return False
-        if not (_finite(position) if self._point_input else _finite(position, velocity)):
-            self._fault("com_nonfinite", stamp_ns)
-            return False
-        if self._implausible("com_implausible", stamp_ns, position,
-                             None if self._point_input else velocity, self._max_com_velocity,
-                             "limits.com_velocity"):
-            return False
+        p0, p1, p2 = position
+        lim, vlim = self._max_position, self._max_com_velocity
+        if self._point_input:
+            usual = -lim <= p0 <= lim and -lim <= p1 <= lim and -lim <= p2 <= lim
+        else:
+            v0, v1, v2 = velocity
+            usual = (-lim <= p0 <= lim and -lim <= p1 <= lim and -lim <= p2 <= lim
+                     and -vlim <= v0 <= vlim and -vlim <= v1 <= vlim and -vlim <= v2 <= vlim)
+        if not usual:           # NaN, inf or beyond the limits: say which (as for the platform)
+            if not (_finite(position) if self._point_input else _finite(position, velocity)):
+                self._fault("com_nonfinite", stamp_ns)
+                return False
+            if self._implausible("com_implausible", stamp_ns, position,
+                                 None if self._point_input else velocity, vlim,
+                                 "limits.com_velocity"):
+                return False
         guard = self._com_guard
         previous = guard.stamp_ns
         verdict = guard.check(stamp_ns, now)
@@ -416,7 +431,7 @@ class Monitor(TrialControl):
         rel_pos = tuple([s * (position[i] - ppos[i]) for i, s in axes])
         rel_vel = tuple([s * (velocity[i] - pvel[i]) for i, s in axes])
         limit = self._max_offset
-        if any(x > limit or x < -limit for x in rel_pos):
+        if max(rel_pos) > limit or min(rel_pos) < -limit:
             self._fault("com_implausible", stamp_ns, f"CoM {rel_pos} m from the platform origin,"
                         f" beyond limits.offset {limit:g} m")
             trial.rejected += 1

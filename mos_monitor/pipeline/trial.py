@@ -137,13 +137,17 @@ class LostTriggerCheck:
     def __init__(self, threshold: float, axes: list) -> None:
         self.threshold, self.axes = threshold, axes
         self.moving = False
+        self._first = axes[0][0]
+        self._second = axes[1][0] if len(axes) > 1 else None
 
     def check(self, stamp_ns: int, vel: tuple, trial: TrialState) -> str:
         """Return the fault detail if this platform sample starts an unexplained movement.
 
         Else ''.
         """
-        speed = math.sqrt(sum(vel[i] * vel[i] for i, _ in self.axes))
+        # this runs for every platform sample: no generator
+        speed = (abs(vel[self._first]) if self._second is None
+                 else math.hypot(vel[self._first], vel[self._second]))
         if self.moving:
             if speed < 0.5 * self.threshold:
                 self.moving = False

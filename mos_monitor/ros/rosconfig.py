@@ -195,7 +195,7 @@ def file_sections(path: str) -> list[str]:
     """
     with open(path, encoding="utf-8") as f:
         # BaseLoader builds only str/list/dict
-        data = yaml.load(f, Loader=yaml.BaseLoader)  # noqa: S506
+        data = yaml.load(f, Loader=getattr(yaml, "CBaseLoader", yaml.BaseLoader))  # noqa: S506
     out: list[str] = []
 
     def walk(prefix: str, mapping: Mapping) -> None:
