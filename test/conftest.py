@@ -877,3 +877,39 @@ def trigger():
 def parse_diagnostics():
     """Return ``parse(array)``: a DiagnosticArray as {name: Status(level, message, values)}."""
     return _parse_diagnostics
+
+
+# -- the replay's output bag ---------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def output_bag(typestore):
+    """Return a function of a path giving every output bag message, {topic: [(t, value)]}.
+
+    Read and deserialized by rosbags (independent of the package's writer): Float64 and Bool as
+    their data, PointStamped and PolygonStamped as (frame, stamp ns, coordinates), inputs
+    copied through as their bytes.
+    """
+    return functools.partial(_output_bag, typestore)
+
+
+def _output_bag(typestore, path: Path) -> dict[str, list]:
+    from rosbags.highlevel import AnyReader
+    out: dict[str, list] = {}
+    with AnyReader([path], default_typestore=typestore) as reader:
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.msgtype == "std_msgs/msg/Float64":
+                value = msg.data
+            elif conn.msgtype == "std_msgs/msg/Bool":
+                value = msg.data
+            elif conn.msgtype == "geometry_msgs/msg/PointStamped":
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                value = (msg.header.frame_id, stamp, msg.point.x, msg.point.y, msg.point.z)
+            elif conn.msgtype == "geometry_msgs/msg/PolygonStamped":
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                value = (msg.header.frame_id, stamp,
+                         tuple((p.x, p.y, p.z) for p in msg.polygon.points))
+            else:                                   # an input copied through
+                value = bytes(raw)
+            out.setdefault(conn.topic, []).append((t, value))
+    return out

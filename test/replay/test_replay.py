@@ -207,34 +207,6 @@ def test_csv_is_bit_identical_to_monitor(reference_samples, bags, replayed):
     assert {r["trial"] for r in rows} == {"0", "1", "2"}
 
 
-@pytest.fixture(scope="session")
-def output_bag(typestore):
-    """Return a function of a path giving every output bag message, {topic: [values]}."""
-    return functools.partial(_output_bag, typestore)
-
-
-def _output_bag(typestore, path: Path) -> dict[str, list]:
-    out: dict[str, list] = {}
-    with AnyReader([path], default_typestore=typestore) as reader:
-        for conn, t, raw in reader.messages():
-            msg = reader.deserialize(raw, conn.msgtype)
-            if conn.msgtype == "std_msgs/msg/Float64":
-                value = msg.data
-            elif conn.msgtype == "std_msgs/msg/Bool":
-                value = msg.data
-            elif conn.msgtype == "geometry_msgs/msg/PointStamped":
-                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                value = (msg.header.frame_id, stamp, msg.point.x, msg.point.y, msg.point.z)
-            elif conn.msgtype == "geometry_msgs/msg/PolygonStamped":
-                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                value = (msg.header.frame_id, stamp,
-                         tuple((p.x, p.y, p.z) for p in msg.polygon.points))
-            else:                                   # an input copied through
-                value = bytes(raw)
-            out.setdefault(conn.topic, []).append((t, value))
-    return out
-
-
 def test_output_bag_topics_and_values(output_bag, reference_samples, bags, replayed):
     out, _, _ = replayed
     got = output_bag(out / "small_backward_mos")

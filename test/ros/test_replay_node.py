@@ -21,7 +21,6 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
 
 from mos_monitor import replay  # noqa: E402
 from mos_monitor.io.bagread import open_bag  # noqa: E402
@@ -93,31 +92,6 @@ def drive_node(bag: Path, overrides: dict) -> dict[str, list]:
         node.destroy_node()
 
 
-@pytest.fixture(scope="session")
-def replay_outputs(typestore):
-    """Return a function of a path giving the values of every topic of replay's output bag."""
-    return functools.partial(_replay_outputs, typestore)
-
-
-def _replay_outputs(typestore, path: Path) -> dict[str, list]:
-    out: dict[str, list] = {}
-    with AnyReader([path], default_typestore=typestore) as reader:
-        for conn, _, raw in reader.messages():
-            msg = reader.deserialize(raw, conn.msgtype)
-            if conn.msgtype in ("std_msgs/msg/Float64", "std_msgs/msg/Bool"):
-                value = msg.data
-            elif conn.msgtype == "geometry_msgs/msg/PointStamped":
-                h = msg.header
-                value = (h.frame_id, h.stamp.sec * 10**9 + h.stamp.nanosec, msg.point.x,
-                         msg.point.y, msg.point.z)
-            else:
-                h = msg.header
-                value = (h.frame_id, h.stamp.sec * 10**9 + h.stamp.nanosec,
-                         tuple((p.x, p.y, p.z) for p in msg.polygon.points))
-            out.setdefault(conn.topic, []).append(value)
-    return out
-
-
 def same(a, b) -> bool:
     if isinstance(a, float) and isinstance(b, float):
         return bits(a) == bits(b)
@@ -144,15 +118,15 @@ def test_node_callbacks_equal_replay_on_the_sample_bags(check_node_equals_replay
 
 
 @pytest.fixture(scope="session")
-def check_node_equals_replay(params_file_values, replay_outputs):
+def check_node_equals_replay(params_file_values, output_bag):
     """Return a check of (tmp_path, bag, profile, extra) that replay equals the node.
 
     Replay and the node's callbacks must give bit-identical values on every output topic.
     """
-    return functools.partial(_check_node_equals_replay, params_file_values, replay_outputs)
+    return functools.partial(_check_node_equals_replay, params_file_values, output_bag)
 
 
-def _check_node_equals_replay(params_file_values, replay_outputs, tmp_path, bag, profile,
+def _check_node_equals_replay(params_file_values, output_bag, tmp_path, bag, profile,
                               extra):
     overrides = params_file_values(REPO / "config" / "mos_monitor.yaml")
     overrides.update(extra)
@@ -162,7 +136,8 @@ def _check_node_equals_replay(params_file_values, replay_outputs, tmp_path, bag,
         args += ["-p", f"{k}:={'[' + ', '.join(v) + ']' if isinstance(v, list) else v}"]
     buf = io.StringIO()
     assert replay.run(args, stdout=buf, stderr=buf) == 0, buf.getvalue()
-    got = replay_outputs(tmp_path / "out" / f"{profile}_mos")
+    got = {topic: [value for _, value in messages] for topic, messages in
+           output_bag(tmp_path / "out" / f"{profile}_mos").items()}
     node = drive_node(bag, overrides)
     assert set(got) == {t for t, v in node.items() if v}
     for topic, values in got.items():
