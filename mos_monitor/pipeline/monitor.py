@@ -199,13 +199,9 @@ class Monitor(TrialControl):
             self._platform_guard.reset()
         self._com_guard.reset()
         self._velocity.reset()
-        self.trial = self._new_trial()
-        self._trial_evaluator = self._evaluator
+        self.end_trial()
         self.resets += 1
         self.last_reset_reason = reason
-        self._rewatch_ns = None
-        self.onset = (self._watch(self._armed)
-                      if self._onset_from_platform and self._armed is not None else None)
 
     def on_platform(self, stamp_ns: int, frame_id: str, position: Vector3, velocity: Vector3,
                     recv_ns: Optional[int] = None) -> bool:
