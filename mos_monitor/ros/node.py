@@ -147,9 +147,11 @@ class MonitorNode(Node):
         self._last_step: Optional[bool] = None
         self._diag = DiagnosticsReporter()
 
-        # Publishers: reliable (reaches best-effort and reliable subscribers alike); the step
-        # flags transient-local, so that a late subscriber sees the current state.
-        out_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        # Publishers: reliable (reaches best-effort and reliable subscribers alike), keeping the
+        # last 100 samples, so that a reliable subscriber (a recorder, a plot) that falls behind
+        # for up to 100 samples (0.1 s at 1 kHz) still gets every one; the step flags
+        # transient-local, so that a late subscriber sees the current state.
+        out_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
         step_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                               reliability=ReliabilityPolicy.RELIABLE,

@@ -61,7 +61,9 @@ def test_play_into_the_live_node_matches_replay(venv_python, node_env, reliable_
     from geometry_msgs.msg import PointStamped
     from std_msgs.msg import Float64
 
-    node = start_node(tmp_path / "node")
+    # reliable inputs (play publishes reliable): what is compared is the computation, and a
+    # best-effort subscription may lose a sample to DDS on a loaded machine
+    node = start_node(tmp_path / "node", ["-p", "qos.reliable:=true"])
     ros = ros_driver("play_test")
     try:
         node.wait_ready()
@@ -80,8 +82,16 @@ def test_play_into_the_live_node_matches_replay(venv_python, node_env, reliable_
         out, err = play.communicate(timeout=10)
         assert play.returncode == 0, err
         assert "published" in out
-        ros.spin_until(lambda: len(xcom) >= len(rows) and all(
-            len(c) >= len(rows) for c in margins.values()), 20, "every sample out of the node")
+        try:
+            ros.spin_until(lambda: len(xcom) >= len(rows) and all(
+                len(c) >= len(rows) for c in margins.values()), 20, "every sample out of the node")
+        except AssertionError as exc:
+            got = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                   for m in xcom.messages]
+            missing = sorted({int(r["stamp_ns"]) for r in rows} - set(got))
+            raise AssertionError(f"{exc}: {len(got)} of {len(rows)} came out, missing "
+                                 f"{missing[:5]}...; the node's log:\n{node.output()[-1500:]}"
+                                 ) from None
     finally:
         ros.close()
         node.stop()
