@@ -87,8 +87,12 @@ class _Run:
         self.b_times: list[float] = []
         self.b_trials: list[int] = []
         self.b_packed: list[bytes] = []
+        # the recent samples, from which a trial's figure collector starts (it is made at the
+        # trial's first sample, and its window begins before the trigger): (stamp, packed
+        # vector) and (stamp, platform velocity); kept only while a figure may still be wanted
         self.ring_com: collections.deque = collections.deque(maxlen=RING)
         self.ring_platform: collections.deque = collections.deque(maxlen=RING)
+        self.ring_on = self.figure_on
         self.open: list[_OpenTrial] = []
         self.seen_trial = self.monitor.trial
         self.count = 0
@@ -141,6 +145,19 @@ class _Run:
         wants = self.figure_on and not trial.suppressed and (
             self.count == 1 or self.job.all_figures)
         self.open.append(_OpenTrial(trial, tracker, wants))
+        self._update_rings()
+
+    def _update_rings(self) -> None:
+        """Stop keeping recent samples once no figure can be wanted any more.
+
+        Without --all-figures only the first trial has one: once its collector is made (or the
+        trial registered without wanting one), the rings are cleared and no longer fed.
+        """
+        if self.ring_on and not self.job.all_figures and self.count and not any(
+                e.wants_figure and e.figure is None for e in self.open):
+            self.ring_on = False
+            self.ring_com.clear()
+            self.ring_platform.clear()
 
     def _figure_of(self, entry: _OpenTrial) -> Optional["_Figure"]:
         """Return the trial's figure collector, made when first needed.
@@ -150,6 +167,7 @@ class _Run:
         if entry.figure is None and entry.wants_figure:
             entry.figure = _Figure(entry.tracker, self.settings, self.layout, self.ring_com,
                                    self.ring_platform)
+            self._update_rings()
         return entry.figure
 
     def _finish(self, entry: _OpenTrial) -> None:
@@ -235,7 +253,8 @@ class _Run:
         self.b_stamps.append(stamp)
         self.b_times.append(math.nan if t is None else t)
         self.b_trials.append(entry.tracker.index if entry is not None else 0)
-        self.b_packed.append(self.pack(*vec))
+        packed = self.pack(*vec)
+        self.b_packed.append(packed)
         if len(self.b_packed) >= BATCH:
             self.flush_batch()
         if entry is not None and t is not None:
@@ -243,8 +262,8 @@ class _Run:
             fig = self._figure_of(entry)
             if fig is not None and fig.window[0] <= t <= fig.window[1]:
                 fig.add_com(t, vec)
-        if self.figure_on:
-            self.ring_com.append((stamp, vec))
+        if self.ring_on:
+            self.ring_com.append((stamp, packed))     # one bytes object, not ~40 floats
 
     def flush_batch(self) -> None:
         if not self.b_packed:
@@ -315,7 +334,8 @@ class _Run:
                 if monitor.trial is not self.seen_trial:
                     self._check_trial()
                 if figure_on:
-                    ring_platform.append((stamp, vel))
+                    if self.ring_on:
+                        ring_platform.append((stamp, vel))
                     for entry in self.open:
                         if entry.figure is not None:
                             entry.figure.add_platform(stamp, vel)

@@ -186,6 +186,43 @@ def test_the_figure_shows_the_first_trial(bags, replayed):
         for m in MODELS]
 
 
+def test_every_figure_starts_before_its_trigger(bags, tmp_path, monkeypatch):
+    """--all-figures with a profile that begins 0.3 s after its trigger: each window opens 0.7 s
+    before the trigger, so each figure's first rows are samples the replay had already passed on
+    (the recent samples it keeps); they must be the CSV's margins, as the rest are.
+    """
+    from mos_monitor.io import cdr
+    from mos_monitor.io.bagread import open_bag
+    from mos_monitor.replay import figure
+    profiles = tmp_path / "early.yaml"
+    profiles.write_text("profiles:\n  early:\n    sagittal:\n      pulses:\n"
+                        "        - {start: 0.3, end: 0.6, accel: -1.0}\n"
+                        "        - {start: 0.6, end: 0.9, accel: 1.0}\n")
+    drawn = tmp_path / "drawn"
+    drawn.mkdir()
+    monkeypatch.setattr(figure, "render", recording_render(drawn))
+    out = tmp_path / "out"
+    code, text = run(bags["small"], "-o", out, "--all-figures", "--profile", "early", "-q",
+                     "--ros-args", "-p", f"profiles_file:={profiles}")
+    assert code == 0, text
+    with open_bag(bags["small"]) as bag:
+        triggers = [cdr.decode_header(raw)[0] for t, _, _, raw in bag.messages({"/trial_start"})]
+    _, rows = read_csv(out / "small_backward.csv")
+    assert len(triggers) == 2
+    for k, start in enumerate(triggers, 1):
+        call = np.load(drawn / (f"small_backward_trial{k}.png.npz" if k > 1 else
+                                "small_backward.png.npz"))
+        lo, hi = tuple(call["window"])
+        assert (lo, hi) == pytest.approx((-0.7, 2.9), abs=1e-12)
+        want = np.array([[(int(r["stamp_ns"]) - start) * 1e-9]
+                         + [float(r[f"{m}_margin_forward"]) for m in MODELS] for r in rows
+                         if lo <= (int(r["stamp_ns"]) - start) * 1e-9 <= hi])
+        before = want[want[:, 0] < 0]
+        assert len(before) > 60                       # 0.7 s of 100 Hz samples before the trigger
+        assert np.array_equal(call["com"][:, 1:], want[:, 1:])
+        assert np.allclose(call["com"][:, 0], want[:, 0], rtol=0, atol=1e-9)
+
+
 def test_csv_is_bit_identical_to_monitor(reference_samples, bags, replayed):
     out, _, _ = replayed
     _, rows = read_csv(out / "small_backward.csv")
