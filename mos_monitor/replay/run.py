@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 from dataclasses import dataclass
+import gc
 import math
 from pathlib import Path
 import struct
@@ -32,7 +33,14 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
             out: OutputBag, csv: "CsvSink", result: BagResult, writers: list) -> dict:
     """Run the hot loop: every message, in order, through one Monitor."""
     run = _Run(job, settings, out, csv, writers)
-    run.stream(bag, topics, step_topic)
+    # What exists now (modules, the reader, the writers) outlives the bag's message loop: out of
+    # the garbage collector's sight meanwhile, so that its collections walk only what the loop
+    # makes (as the node does after start-up; docs/performance.md)
+    gc.freeze()
+    try:
+        run.stream(bag, topics, step_topic)
+    finally:
+        gc.unfreeze()
     result.samples, result.computed = run.samples, run.computed
     result.trials.extend(run.results)
     result.lines.extend(run.lines)

@@ -8,12 +8,14 @@ folder.
 from __future__ import annotations
 
 import errno
+import importlib
 import io
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 
 import pytest
 
@@ -168,6 +170,32 @@ def test_disk_full_in_the_csv_writer_child(bag, tmp_path, monkeypatch, capfd):
         in text
     assert "Traceback" not in text + err.out + err.err
     assert outputs_left(tmp_path / "out") == []
+
+
+@pytest.mark.parametrize("batch", [100, 1 << 20])
+def test_disk_full_in_the_output_bag(bag, tmp_path, monkeypatch, capfd, batch):
+    """The output bag's file (rosbags opens it) is on a full disk.
+
+    Its chunks are written by a thread while the bag streams on: with batches of 100 samples
+    the failure shows while streaming (the next batch raises it), with one batch at the end.
+    """
+    import pathlib
+    real = pathlib.Path.open
+
+    def fake_open(self, mode="r", *args, **kw):
+        if self.suffix == ".mcap" and ".tmp-" in str(self) and "x" in mode:
+            return real(pathlib.Path("/dev/full"), "wb")
+        return real(self, mode, *args, **kw)
+    monkeypatch.setattr(pathlib.Path, "open", fake_open)
+    # the module (replay.run is also the package's function)
+    monkeypatch.setattr(importlib.import_module("mos_monitor.replay.run"), "BATCH", batch)
+    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
+    err = capfd.readouterr()
+    assert code == replay.EXIT_OUTPUT, text
+    assert "No space left on device" in text
+    assert "Traceback" not in text + err.out + err.err
+    assert outputs_left(tmp_path / "out") == []
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("outbag")]
 
 
 @pytest.mark.parametrize("parallel", [True, False])
