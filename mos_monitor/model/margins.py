@@ -195,15 +195,16 @@ class MarginEvaluator:
         self.bounds = {a: bounds[a] for a in axes}
         self.profile = profile
         self.constants = all_constants(subject)
-        # For each model: (name, Ω, ((Δ function or None, upper, lower) per axis)); None where
-        # Δ ≡ 0 (Hof, or an axis the profile does not move), so the hot loop skips the call.
+        # For each model: (name, Ω, ((Δ function or None, its end, upper, lower) per axis)); None
+        # where Δ ≡ 0 (Hof, or an axis the profile does not move), so the hot loop skips the
+        # call, as it does from the end of the schedule on (where Δ is exactly 0 too).
         plan = []
         for name in MODELS:
             c = self.constants[name]
             per_axis = []
             for a in axes:
                 compiled = profile.axis(a).compile(c.omega, c.gain)
-                per_axis.append((None if compiled.is_zero else compiled.delta_at,
+                per_axis.append((None if compiled.is_zero else compiled.delta_at, compiled.end,
                                  self.bounds[a].upper, self.bounds[a].lower))
             plan.append((name, c.omega, tuple(per_axis)))
         self._plan = tuple(plan)
@@ -249,8 +250,9 @@ class MarginEvaluator:
         for name, omega, plan in self._plan:
             axes_out = []
             lowest = math.inf
-            for (delta_at, upper, lower), x, v in zip(plan, positions, velocities):
-                delta = 0.0 if delta_at is None or t_trial is None else delta_at(t_trial)
+            for (delta_at, end, upper, lower), x, v in zip(plan, positions, velocities):
+                delta = (0.0 if delta_at is None or t_trial is None or t_trial >= end
+                         else delta_at(t_trial))
                 gamma = x + v / omega
                 hi = upper + delta
                 lo = lower + delta

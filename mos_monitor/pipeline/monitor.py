@@ -78,8 +78,8 @@ class Monitor(TrialControl):
         self._timeout_ns = int(round(settings["platform.timeout"] * 1e9))
         self._wait_ns = int(round(settings["platform.max_wait"] * 1e9))
         self._track = PlatformTrack(self._timeout_ns)
-        #: CoM samples waiting for their platform partner:
-        #: (stamp, deadline, lab position, lab velocity, trial, evaluator)
+        #: CoM samples waiting for their platform partner: (stamp, deadline, the arguments of
+        #: :meth:`_compute`: stamp, lab position, lab velocity, trial, evaluator)
         self._waiting: deque[tuple] = deque()
         self._max_position = settings["limits.position"]
         self._max_offset = settings["limits.offset"]
@@ -133,7 +133,7 @@ class Monitor(TrialControl):
         """Change the debounce length; the flags keep their state."""
         self._debounce_n = int(samples)
         trials = {id(self.trial): self.trial}
-        trials.update((id(w[4]), w[4]) for w in self._waiting)
+        trials.update((id(w[2][3]), w[2][3]) for w in self._waiting)
         for trial in trials.values():
             for d in trial.debounce:
                 d.n = self._debounce_n
@@ -376,8 +376,8 @@ class Monitor(TrialControl):
         if not self._waiting and self._track.covers(stamp_ns):
             self._compute(stamp_ns, position, velocity, trial, self._trial_evaluator)
         else:
-            self._waiting.append((stamp_ns, now + self._wait_ns, position, velocity, trial,
-                                  self._trial_evaluator))
+            self._waiting.append((stamp_ns, now + self._wait_ns, (
+                stamp_ns, position, velocity, trial, self._trial_evaluator)))
         return True
 
     # -- pairing -----------------------------------------------------------------------------
@@ -394,7 +394,7 @@ class Monitor(TrialControl):
         """
         waiting = self._waiting
         while waiting:
-            self._compute(*_without_deadline(waiting.popleft()))
+            self._compute(*waiting.popleft()[2])
 
     @property
     def waiting(self) -> int:
@@ -412,7 +412,7 @@ class Monitor(TrialControl):
             if not (track.covers(head[0]) or now >= head[1] or len(waiting) > MAX_WAITING):
                 return
             waiting.popleft()
-            self._compute(*_without_deadline(head))
+            self._compute(*head[2])
 
     def _compute(self, stamp_ns: int, position: Vector3, velocity: Vector3, trial: TrialState,
                  evaluator: MarginEvaluator) -> None:
@@ -423,31 +423,36 @@ class Monitor(TrialControl):
             return
         if how is EXTRAPOLATED:
             self._fault("platform_extrapolated", stamp_ns, detail)
-        axes = self._axes
-        rel_pos = tuple([s * (position[i] - ppos[i]) for i, s in axes])
-        rel_vel = tuple([s * (velocity[i] - pvel[i]) for i, s in axes])
+        # relative to the platform, along each enabled axis (one plain loop: this runs for every
+        # CoM sample in the node and the replay)
+        rel_pos, rel_vel = [], []
+        for i, s in self._axes:
+            rel_pos.append(s * (position[i] - ppos[i]))
+            rel_vel.append(s * (velocity[i] - pvel[i]))
+        rel_pos, rel_vel = tuple(rel_pos), tuple(rel_vel)
         limit = self._max_offset
         if max(rel_pos) > limit or min(rel_pos) < -limit:
             self._fault("com_implausible", stamp_ns, f"CoM {rel_pos} m from the platform origin,"
                         f" beyond limits.offset {limit:g} m")
             trial.rejected += 1
             return
-        t_trial = None if trial.start_ns is None else (stamp_ns - trial.start_ns) * 1e-9
+        start = trial.start_ns
+        t_trial = None if start is None else (stamp_ns - start) * 1e-9
         margins = evaluator.evaluate(t_trial, rel_pos, rel_vel)
-        step = tuple([d.update(m.min < 0.0) for d, m in zip(trial.debounce, margins)])
-        if trial.start_ns is not None:
+        # per model: the debounced step flag, and (in a trial) the trial's lowest margin
+        step = []
+        minimum, debounce = trial.minimum, trial.debounce
+        for k, m in enumerate(margins):
+            lowest = m.min
+            step.append(debounce[k].update(lowest < 0.0))
+            if start is not None and lowest < minimum[k][0]:
+                minimum[k] = (lowest, stamp_ns)
+        step = tuple(step)
+        if start is not None:
             trial.samples += 1
-            minimum = trial.minimum
-            for k, m in enumerate(margins):
-                if m.min < minimum[k][0]:
-                    minimum[k] = (m.min, stamp_ns)
             if trial.first_step_ns is None and step[self._primary]:
                 trial.first_step_ns = stamp_ns
         self.published += 1
         self.emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, margins, step,
                                 self._primary, trial))
 
-
-def _without_deadline(entry: tuple) -> tuple:
-    stamp, _deadline, position, velocity, trial, evaluator = entry
-    return stamp, position, velocity, trial, evaluator
