@@ -3,7 +3,9 @@
 Run:  ./mos python bench/bench_replay.py [--repeat-trials N] [--repeats R]
                                          [--bag BAG] [--profile] [--no-rss]
 
-What is measured, in one process and one run (best of R, the two alternating):
+What is measured, in one process and one run (best of R, the three alternating; and each
+replay's time over the baseline run just before it, whose median and range show the drift of
+the machine's speed):
 
 * **baseline** — a plain script: rosbags ``AnyReader`` over the bag, ``typestore.deserialize_cdr``
   of every ``/com`` and ``/platform`` message, nothing else (typestore creation and bag opening
@@ -36,6 +38,7 @@ import os
 from pathlib import Path
 import pstats
 import shutil
+import statistics
 import struct
 import subprocess
 import sys
@@ -161,19 +164,26 @@ def main(argv: list[str] | None = None) -> int:
         samples = 0
         baseline(bag)                                   # warm the page cache and imports
         run_replay(bag, out, ["--no-figure"])
+        paired: dict[str, list[float]] = {"replay": [], "replay --no-figure": []}
         for _ in range(args.repeats):
-            samples, dt = baseline(bag)
-            best["baseline"] = min(best["baseline"], dt)
-            best["replay"] = min(best["replay"], run_replay(bag, out, []))
-            best["replay --no-figure"] = min(best["replay --no-figure"],
-                                             run_replay(bag, out, ["--no-figure"]))
+            samples, base = baseline(bag)
+            best["baseline"] = min(best["baseline"], base)
+            for name, extra in (("replay", []), ("replay --no-figure", ["--no-figure"])):
+                dt = run_replay(bag, out, extra)
+                best[name] = min(best[name], dt)
+                paired[name].append(dt / base)
         print(f"CoM samples: {samples}")
         for name, dt in best.items():
             print(f"  {name:<20} {dt:8.3f} s  {samples / dt:10.0f} samples/s")
         for name in ("replay", "replay --no-figure"):
             ratio = best[name] / best["baseline"]
             verdict = "PASS" if ratio <= 1.0 else "FAIL"
-            print(f"  ratio {name}/baseline = {ratio:.2f}  (target <= 1.0: {verdict})")
+            # each replay against the baseline run just before it: the machine's speed drifts
+            # between minutes, so these show the spread that one best-of ratio hides
+            pairs = sorted(paired[name])
+            print(f"  ratio {name}/baseline = {ratio:.2f}  (target <= 1.0: {verdict}); "
+                  f"paired runs: median {statistics.median(pairs):.2f}, "
+                  f"{pairs[0]:.2f}-{pairs[-1]:.2f}")
 
         if args.profile:
             prof = cProfile.Profile()

@@ -100,7 +100,7 @@ class _Run:
         # vector) and (stamp, platform velocity); kept only while a figure may still be wanted
         self.ring_com: collections.deque = collections.deque(maxlen=RING)
         self.ring_platform: collections.deque = collections.deque(maxlen=RING)
-        self.ring_on = self.figure_on
+        self.ring_on = self.platform_wanted = self.figure_on
         self.open: list[_OpenTrial] = []
         self.seen_trial = self.monitor.trial
         self.count = 0
@@ -166,6 +166,8 @@ class _Run:
             self.ring_on = False
             self.ring_com.clear()
             self.ring_platform.clear()
+        #: whether platform samples go anywhere but the Monitor (a ring, a figure collecting)
+        self.platform_wanted = self.ring_on or any(e.figure is not None for e in self.open)
 
     def _figure_of(self, entry: _OpenTrial) -> Optional["_Figure"]:
         """Return the trial's figure collector, made when first needed.
@@ -183,6 +185,7 @@ class _Run:
         res = entry.tracker.finish()
         self.results.append(res)
         fig = self._figure_of(entry)
+        self._update_rings()                # the entry is no longer open
         if fig is None:
             return
         name = f"{self.job.stem}.png" if res.trial == 1 else \
@@ -267,9 +270,10 @@ class _Run:
             self.flush_batch()
         if entry is not None and t is not None:
             entry.tracker.add(t, vec)
-            fig = self._figure_of(entry)
-            if fig is not None and fig.window[0] <= t <= fig.window[1]:
-                fig.add_com(t, vec)
+            if entry.wants_figure:
+                fig = self._figure_of(entry)
+                if fig.window[0] <= t <= fig.window[1]:
+                    fig.add_com(t, vec)
         if self.ring_on:
             self.ring_com.append((stamp, packed))     # one bytes object, not ~40 floats
 
@@ -305,7 +309,6 @@ class _Run:
         decode_odometry = cdr.decode_odometry
         on_com, on_platform = monitor.on_com, monitor.on_platform
         copy = out.copy if self.job.copy_inputs else None
-        figure_on = self.figure_on
         ring_platform = self.ring_platform
         profile_override = self.job.profile
         report, trigger_topic, lost = bag.report, topics["trial_start"], self.lost_triggers
@@ -341,7 +344,7 @@ class _Run:
                 on_platform(stamp, frame, pos, vel, log_time)
                 if monitor.trial is not self.seen_trial:
                     self._check_trial()
-                if figure_on:
+                if self.platform_wanted:
                     if self.ring_on:
                         ring_platform.append((stamp, vel))
                     for entry in self.open:
