@@ -455,4 +455,3 @@ class Monitor(TrialControl):
         self.published += 1
         self.emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, margins, step,
                                 self._primary, trial))
-

@@ -187,9 +187,11 @@ def test_the_figure_shows_the_first_trial(bags, replayed):
 
 
 def test_every_figure_starts_before_its_trigger(bags, tmp_path, monkeypatch):
-    """--all-figures with a profile that begins 0.3 s after its trigger: each window opens 0.7 s
-    before the trigger, so each figure's first rows are samples the replay had already passed on
-    (the recent samples it keeps); they must be the CSV's margins, as the rest are.
+    """Every figure of --all-figures shows the samples before its trigger too.
+
+    With a profile that begins 0.3 s after its trigger, each window opens 0.7 s before the
+    trigger, so each figure's first rows are samples the replay had already passed on (the
+    recent samples it keeps); they must be the CSV's margins, as the rest are.
     """
     from mos_monitor.io import cdr
     from mos_monitor.io.bagread import open_bag

@@ -151,7 +151,9 @@ def test_play_publishes_clock_with_log_times_and_skips_the_start_offset(venv_pyt
         while play.poll() is None and time.monotonic() - begin < 60:
             ros.spin_for(0.05)
         assert play.wait(10) == 0, play.stderr.read()
-        ros.spin_until(lambda: len(com) >= len(expected), 10, "the CoM messages")
+        # /clock is a topic of its own: its last ticks may arrive after the last CoM message
+        ros.spin_until(lambda: len(com) >= len(expected) and len(clock) >= len(log_times), 10,
+                       "the CoM and /clock messages")
         ros.spin_for(0.2)
     finally:
         ros.close()
