@@ -57,6 +57,11 @@ class Layout:
         return len(self.axes)
 
     @property
+    def packing(self) -> struct.Struct:
+        """Return the packing of the vector: :attr:`size` little-endian float64 (flags 0/1)."""
+        return struct.Struct(f"<{self.size}d")
+
+    @property
     def block(self) -> int:
         return 2 * self.na + 2
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-import struct
 
 from .summary import TrialResult, TrialTracker
 from ..io.atomic import AtomicFile, OutputError
@@ -11,9 +10,6 @@ from ..io.children import child_outcome, child_signals, failure, kill_child, sta
 from ..model import MODELS
 from ..pipeline.outputs import Layout
 from ..pipeline.settings import MonitorSettings
-
-
-_F64 = struct.Struct("<d")
 
 
 class _Figure:
@@ -35,11 +31,11 @@ class _Figure:
         self.platform = figure.Series(2)
         start = tracker.start_ns
         lo, hi = self.window
-        offsets = [8 * i for i in self.idx]
-        for stamp, packed in ring_com:          # vectors packed as float64 (see _Run)
+        unpack = layout.packing.unpack          # the ring keeps packed vectors (see _Run)
+        for stamp, packed in ring_com:
             t = (stamp - start) * 1e-9
             if lo <= t <= hi:
-                self.com.append((t, *[_F64.unpack_from(packed, o)[0] for o in offsets]))
+                self.add_com(t, unpack(packed))
         for stamp, vel in ring_platform:
             self.add_platform(stamp, vel)
 

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import gc
 import math
 from pathlib import Path
-import struct
 from typing import Any, Optional, TYPE_CHECKING
 
 import numpy as np
@@ -88,7 +87,7 @@ class _Run:
         self.min_index = [layout.minimum(k) for k in range(len(MODELS))]
         self.step_index = [layout.step(k) for k in range(len(MODELS))]
         self.build = layout.build
-        self.pack = struct.Struct(f"<{layout.size}d").pack  # the vector as float64 (flags 0/1)
+        self.pack = layout.packing.pack
         self.figure_on = job.figure
         self.out_dir = Path(job.out_dir)
         self.b_stamps: list[int] = []
@@ -153,13 +152,15 @@ class _Run:
         wants = self.figure_on and not trial.suppressed and (
             self.count == 1 or self.job.all_figures)
         self.open.append(_OpenTrial(trial, tracker, wants))
-        self._update_rings()
+        self._update_figure_feeds()
 
-    def _update_rings(self) -> None:
-        """Stop keeping recent samples once no figure can be wanted any more.
+    def _update_figure_feeds(self) -> None:
+        """Say what the message loop feeds to figures: the rings, and the platform samples.
 
-        Without --all-figures only the first trial has one: once its collector is made (or the
-        trial registered without wanting one), the rings are cleared and no longer fed.
+        The rings stop once no figure can be wanted any more: without --all-figures only the
+        first trial has one, so once its collector is made (or the trial registered without
+        wanting one) they are cleared and no longer fed. Platform samples go on only while a
+        ring or a figure collector takes them.
         """
         if self.ring_on and not self.job.all_figures and self.count and not any(
                 e.wants_figure and e.figure is None for e in self.open):
@@ -177,7 +178,7 @@ class _Run:
         if entry.figure is None and entry.wants_figure:
             entry.figure = _Figure(entry.tracker, self.settings, self.layout, self.ring_com,
                                    self.ring_platform)
-            self._update_rings()
+            self._update_figure_feeds()
         return entry.figure
 
     def _finish(self, entry: _OpenTrial) -> None:
@@ -185,7 +186,7 @@ class _Run:
         res = entry.tracker.finish()
         self.results.append(res)
         fig = self._figure_of(entry)
-        self._update_rings()                # the entry is no longer open
+        self._update_figure_feeds()                # the entry is no longer open
         if fig is None:
             return
         name = f"{self.job.stem}.png" if res.trial == 1 else \

@@ -15,7 +15,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import threading
 
 import pytest
 
@@ -157,18 +156,23 @@ def full_disk_for(monkeypatch, suffix: str) -> None:
         monkeypatch.setattr(module, "open", fake_open, raising=False)
 
 
+def failed_cleanly(capfd, message: str, *args) -> None:
+    """Run replay with ``args``; require exit 5 with ``message``, and no traceback anywhere."""
+    code, text = run(*args)
+    err = capfd.readouterr()
+    assert code == replay.EXIT_OUTPUT, text
+    assert message in text
+    assert "Traceback" not in text + err.out + err.err
+
+
 def outputs_left(out: Path) -> list[str]:
     return sorted(p.name for p in out.iterdir()) if out.exists() else []
 
 
 def test_disk_full_in_the_csv_writer_child(bag, tmp_path, monkeypatch, capfd):
     full_disk_for(monkeypatch, "csv")
-    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
-    err = capfd.readouterr()
-    assert code == replay.EXIT_OUTPUT, text
-    assert f"{tmp_path / 'out' / 'trial.csv'}: cannot write the CSV: No space left on device" \
-        in text
-    assert "Traceback" not in text + err.out + err.err
+    failed_cleanly(capfd, f"{tmp_path / 'out' / 'trial.csv'}: cannot write the CSV: No space "
+                   "left on device", bag, "-o", tmp_path / "out", "--no-figure")
     assert outputs_left(tmp_path / "out") == []
 
 
@@ -176,8 +180,8 @@ def test_disk_full_in_the_csv_writer_child(bag, tmp_path, monkeypatch, capfd):
 def test_disk_full_in_the_output_bag(bag, tmp_path, monkeypatch, capfd, batch):
     """The output bag's file (rosbags opens it) is on a full disk.
 
-    Its chunks are written by a thread while the bag streams on: with batches of 100 samples
-    the failure shows while streaming (the next batch raises it), with one batch at the end.
+    With batches of 100 samples the failure shows while the bag streams on (a chunk is written
+    with each batch), with one batch at the end.
     """
     import pathlib
     real = pathlib.Path.open
@@ -189,13 +193,8 @@ def test_disk_full_in_the_output_bag(bag, tmp_path, monkeypatch, capfd, batch):
     monkeypatch.setattr(pathlib.Path, "open", fake_open)
     # the module (replay.run is also the package's function)
     monkeypatch.setattr(importlib.import_module("mos_monitor.replay.run"), "BATCH", batch)
-    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
-    err = capfd.readouterr()
-    assert code == replay.EXIT_OUTPUT, text
-    assert "No space left on device" in text
-    assert "Traceback" not in text + err.out + err.err
+    failed_cleanly(capfd, "No space left on device", bag, "-o", tmp_path / "out", "--no-figure")
     assert outputs_left(tmp_path / "out") == []
-    assert not [t.name for t in threading.enumerate() if t.name.startswith("outbag")]
 
 
 @pytest.mark.parametrize("parallel", [True, False])
@@ -210,23 +209,15 @@ def test_disk_full_in_the_figure(bag, tmp_path, monkeypatch, capfd, parallel):
     if not parallel:       # as in a --jobs worker: no children, drawn in the process
         monkeypatch.setattr("multiprocessing.current_process", lambda: type(
             "Daemon", (), {"daemon": True})())
-    code, text = run(bag, "-o", tmp_path / "out")
-    err = capfd.readouterr()
-    assert code == replay.EXIT_OUTPUT, text
-    assert f"{tmp_path / 'out' / 'trial.png'}: cannot write the figure: No space left on " \
-        "device" in text
-    assert "Traceback" not in text + err.out + err.err
+    failed_cleanly(capfd, f"{tmp_path / 'out' / 'trial.png'}: cannot write the figure: No space "
+                   "left on device", bag, "-o", tmp_path / "out")
     assert outputs_left(tmp_path / "out") == []
 
 
 def test_disk_full_for_the_summary(bag, tmp_path, monkeypatch, capfd):
     full_disk_for(monkeypatch, "trial_summary.txt")
-    code, text = run(bag, "-o", tmp_path / "out", "--no-figure")
-    err = capfd.readouterr()
-    assert code == replay.EXIT_OUTPUT, text
-    assert f"{tmp_path / 'out' / 'trial_summary.txt'}: cannot write: No space left on device" \
-        in text
-    assert "Traceback" not in text + err.out + err.err
+    failed_cleanly(capfd, f"{tmp_path / 'out' / 'trial_summary.txt'}: cannot write: No space "
+                   "left on device", bag, "-o", tmp_path / "out", "--no-figure")
     # the outputs committed before it are complete files and stay; no temporary is left
     assert not [n for n in outputs_left(tmp_path / "out") if ".tmp-" in n or n.startswith(".")]
 
