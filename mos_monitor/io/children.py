@@ -58,7 +58,11 @@ def child_signals() -> None:
 
 
 def failure(exc: BaseException) -> tuple:
-    """Return a child's failure as plain data: a write error (disk full, permissions) or a bug."""
+    """Return a child's failure as plain data: a write error (disk full, permissions) or a bug.
+
+    A child that writes another output besides its own adds that output's name and path to a
+    write error's tuple (:func:`child_outcome` names it then).
+    """
     if isinstance(exc, OSError):
         return ("oserror", exc.strerror or str(exc))
     return ("bug", "".join(traceback.format_exception(exc)))
@@ -78,6 +82,8 @@ def child_outcome(status: Optional[tuple], exitcode: Optional[int], what: str,
     if status is not None and status[0] == "ok":
         return
     if status is not None and status[0] == "oserror":
+        if len(status) == 4:           # another output than the child's own (see failure)
+            what, path = status[2], status[3]
         raise OutputError(f"{path}: cannot write the {what}: {status[1]}")
     if status is not None:
         raise ChildError(f"the {what} process failed:\n{status[1]}")

@@ -1,14 +1,15 @@
-"""The per-sample CSV, formatted in a forked child process while the bag streams on."""
+"""The per-sample CSV and the output bag's chunks, made in a forked child as the bag streams on."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
 from .atomic import AtomicFile
 from .children import child_outcome, child_signals, failure, kill_child, start_child
+from .outbag import OutputBag
 from ..pipeline.outputs import Layout
 
 
@@ -31,8 +32,13 @@ def format_csv_rows(fmt: str, fmt_no_trial: str, columns: Sequence[int], stamps:
 
 
 def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial: str,
-               columns: list[int]) -> None:
-    """Run the CSV formatter process: batches in, lines to ``path``; say 'ok' or the error."""
+               columns: list[int], bag: Optional[OutputBag]) -> None:
+    """Run the CSV formatter process: batches in, lines to ``path``; say 'ok' or the error.
+
+    A batch that comes with a byte offset has its output-bag chunk placed there
+    (:meth:`OutputBag.reserve`): this process writes it too, into ``bag``'s file (the parent's
+    bag, as the fork copied it; :meth:`OutputBag.write_at`).
+    """
     child_signals()
     # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
     # sees end-of-file (and the child ends) if the parent dies without saying goodbye
@@ -44,10 +50,20 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
                 item = conn.recv()
                 if item is None:
                     break
-                f.write(format_csv_rows(fmt, fmt_no_trial, columns, *item))
+                position, stamps, times, trials, values = item
+                f.write(format_csv_rows(fmt, fmt_no_trial, columns, stamps, times, trials,
+                                        values))
+                if position is not None:
+                    try:
+                        bag.write_at(position, stamps, values)
+                    except OSError as exc:
+                        status = failure(exc) + ("output bag", str(bag.path))
+                        raise _Reported from None
         status = ("ok",)
     except EOFError:              # the parent is gone: nobody to tell
         return
+    except _Reported:
+        pass
     except BaseException as exc:  # noqa: BLE001 - reported to the parent, never printed here
         status = failure(exc)
     try:
@@ -56,32 +72,55 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
         pass
 
 
+class _Reported(Exception):
+    """The child's status says what went wrong already."""
+
+
 class CsvSink:
-    """The per-sample CSV, written batch by batch under a temporary name.
+    """The per-sample CSV, written batch by batch under a temporary name; and the output bag's.
 
     Formatting floats is the most expensive step of the replay after the Monitor itself
     (~0.35 µs per number), so where a child process can be forked the batches are formatted
     and written there, on the other core, while the bag streams on; otherwise (no fork, or
     inside a --jobs worker) here. The bytes are the same either way.
+
+    Each batch goes into the output ``bag`` too. Where the CSV has a child and the bag's chunks
+    can be written elsewhere (:attr:`OutputBag.writes_elsewhere`), this process only places
+    each batch's chunk in the bag (:meth:`OutputBag.reserve`) and the child packs and writes
+    its bytes; otherwise this process writes the chunk.
     """
 
-    def __init__(self, path: Path, *, force: bool, layout: Layout, parallel: bool) -> None:
+    def __init__(self, path: Path, *, force: bool, layout: Layout, parallel: bool,
+                 bag: OutputBag) -> None:
         self.file = AtomicFile(path, force=force)
+        self.bag = bag
         header = layout.csv_header()
         self.fmt, self.fmt_no_trial, self.columns = layout.csv_format()
         self.child = None
         self.conn = None
+        #: whether the child writes the bag's chunks
+        self.child_writes = False
+        try:
+            self._start(parallel, header)
+        except BaseException:
+            self.abort()          # e.g. the bag's buffer could not be written out: a full disk
+            raise
+
+    def _start(self, parallel: bool, header: str) -> None:
+        """Start the child process where one can be forked; else write the header here."""
+        bag = self.bag
         if parallel:
             import multiprocessing
             if "fork" in multiprocessing.get_all_start_methods() and \
                     not multiprocessing.current_process().daemon:
+                bag.sync()
                 ctx = multiprocessing.get_context("fork")
                 parent, child = ctx.Pipe()
                 self.file.f.close()
-                # the child gets only the CSV's value columns, in CSV order
+                self.child_writes = bag.writes_elsewhere
                 self.child = ctx.Process(target=_csv_child, daemon=True, args=(
                     child, parent, str(self.file.tmp), header, self.fmt, self.fmt_no_trial,
-                    list(range(len(self.columns)))))
+                    self.columns, bag if self.child_writes else None))
                 start_child(self.child)
                 child.close()
                 self.conn = parent
@@ -90,14 +129,25 @@ class CsvSink:
 
     def add_batch(self, stamps: np.ndarray, times: np.ndarray, trials: np.ndarray,
                   values: np.ndarray) -> None:
-        if self.conn is not None:
-            try:
-                self.conn.send((stamps, times, trials, values[:, self.columns]))
-                return
-            except (BrokenPipeError, EOFError, OSError):
-                self._finish()      # raises with the child's reason
-        self.file.f.write(format_csv_rows(self.fmt, self.fmt_no_trial, self.columns, stamps,
-                                          times, trials, values))
+        """Write a batch of samples into the CSV and the output bag.
+
+        Stamps (uint64 ns), trial times (s, NaN outside a trial), trial numbers, and the
+        samples' vectors (float64 rows).
+        """
+        if self.conn is None:
+            self.bag.add_batch(stamps, values)
+            self.file.f.write(format_csv_rows(self.fmt, self.fmt_no_trial, self.columns,
+                                              stamps, times, trials, values))
+            return
+        if self.child_writes:
+            position = self.bag.reserve(stamps)
+        else:
+            position = None
+            self.bag.add_batch(stamps, values)
+        try:
+            self.conn.send((position, stamps, times, trials, values))
+        except (BrokenPipeError, EOFError, OSError):
+            self._finish()      # raises with the child's reason
 
     def _finish(self) -> None:
         if self.child is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 from io import BytesIO
+import os
 from pathlib import Path
 import struct
 from typing import Optional, Sequence
@@ -155,72 +156,109 @@ class _ChunkPacker:
                 arr[name] = nsec
         return arr.tobytes()
 
-    def flush(self, stamps: Optional[np.ndarray] = None,
-              values: Optional[np.ndarray] = None) -> None:
-        """Write one chunk: the samples given (if any) and the copied input messages so far."""
-        n = 0 if stamps is None else len(stamps)
-        if not n and not self.raw:
+    # -- chunks ---------------------------------------------------------------------------------
+    #
+    # A chunk goes into the file as one piece: the chunk record, then a message index record per
+    # channel. Its bytes (:meth:`_chunk`) and where its parts lie (:meth:`_account`) are made
+    # apart, so that an uncompressed chunk of samples, whose sizes are arithmetic, can be placed
+    # in the file here (:meth:`reserve`) while its bytes are made and written there by another
+    # process (:meth:`write_at`).
+
+    def _begin(self) -> None:
+        """Write rosbags' pending chunk first (once), so that its records precede every message.
+
+        It holds the schema and channel records; a chunk without messages has times 0, 0.
+        """
+        if self._flushed_pending:
             return
-        storage, writer = self.storage, self.writer
-        if not self._flushed_pending:
-            # rosbags keeps the schema and channel records in its pending chunk: write it first
-            # so that they precede every message (a chunk without messages has times 0, 0)
-            pending = storage.chunk
-            if pending.bio.tell():
-                if not pending.msgs:
-                    pending.message_start_time = pending.message_end_time = 0
-                storage.close_chunk()
-            self._flushed_pending = True
-        index: list[tuple[int, bytes]] = []
-        parts = []
+        storage = self.storage
+        pending = storage.chunk
+        if pending.bio.tell():
+            if not pending.msgs:
+                pending.message_start_time = pending.message_end_time = 0
+            storage.close_chunk()
+        self._flushed_pending = True
+
+    def _span(self, stamps: Optional[np.ndarray]) -> tuple[int, int]:
+        """First and last log time of a chunk of these samples and the copied messages so far."""
         start, end = 2**63 - 1, 0
-        counts: dict[int, int] = collections.Counter()
-        if n:
-            parts.append(self._pack_samples(stamps, values))
+        if stamps is not None and len(stamps):
             # min/max, not first/last: after a monitor restart the stamps go back in a batch
             start, end = int(stamps.min()), int(stamps.max())
+        if self.raw:
+            start, end = min(start, self.raw_min), max(end, self.raw_max)
+        return start, end
+
+    def _index_sizes(self, n: int) -> dict[int, int]:
+        """Message index entries of each channel in a chunk of ``n`` samples and the copies."""
+        sizes: dict[int, int] = collections.Counter()
+        if n:
+            for cid in self.ids:
+                sizes[cid] += n
+        for cid, items in self.raw_index.items():
+            sizes[cid] += len(items)
+        return dict(sorted(sizes.items()))
+
+    def _chunk(self, stamps: Optional[np.ndarray],
+               values: Optional[np.ndarray]) -> tuple[bytes, int, int]:
+        """Return the bytes of a chunk of these samples and the copied messages so far.
+
+        The chunk record and its message index records; and the bytes of its records,
+        uncompressed and as stored. It changes nothing here, so it may run in another process
+        (see :meth:`write_at`).
+        """
+        n = 0 if stamps is None else len(stamps)
+        parts = [self._pack_samples(stamps, values)] if n else []
+        if self.raw:
+            parts.append(bytes(self.raw))
+        records = b"".join(parts)
+        data = self.compressor(records) if self.compression else records
+        start, end = self._span(stamps)
+        comp = self.compression.encode()
+        out = [struct.pack("<BQQQQII", 0x06, 40 + len(comp) + len(data), start, end, len(records),
+                           zlib.crc32(records), len(comp)), comp, struct.pack("<Q", len(data)),
+               data]
+        index: dict[int, list[bytes]] = collections.defaultdict(list)
+        if n:
             rows = np.arange(n, dtype=np.uint64) * np.uint64(self.row)
             entries = np.empty((n, 2), dtype="<u8")
             entries[:, 0] = stamps
             for cid, off in zip(self.ids, self.rec_offsets):
                 entries[:, 1] = rows + off
-                index.append((cid, entries.tobytes()))
-                counts[cid] += n
-        base = sum(len(p) for p in parts)
-        if self.raw:
-            parts.append(bytes(self.raw))
-            start, end = min(start, self.raw_min), max(end, self.raw_max)
-            for cid, items in self.raw_index.items():
-                index.append((cid, b"".join(struct.pack("<QQ", t, base + o) for t, o in items)))
-                counts[cid] += len(items)
-        records = b"".join(parts)
-        data = self.compressor(records) if self.compression else records
+                index[cid].append(entries.tobytes())
+        base = n * self.row
+        for cid, items in self.raw_index.items():
+            index[cid].append(b"".join(struct.pack("<QQ", t, base + o) for t, o in items))
+        for cid in sorted(index):
+            entries = b"".join(index[cid])
+            out.append(struct.pack("<BQHI", 0x07, 6 + len(entries), cid, len(entries)))
+            out.append(entries)
+        return b"".join(out), len(records), len(data)
+
+    def _account(self, position: int, span: tuple[int, int], size: int, data_size: int,
+                 sizes: dict[int, int]) -> int:
+        """Enter a chunk at byte ``position`` in the bag's summary and counts; return its length.
+
+        ``size``, ``data_size``: its records' bytes, uncompressed and as stored; ``sizes``: its
+        message index entries per channel (:meth:`_index_sizes`). The copied messages are
+        taken: the next chunk starts without them.
+        """
+        storage, writer = self.storage, self.writer
         comp = self.compression.encode()
-        body = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
-                + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(data)))
-        bio = storage.bio
-        chunk_start = bio.tell()
-        bio.write(struct.pack("<BQ", 0x06, len(body) + len(data)))
-        bio.write(body)
-        bio.write(data)
-        chunk_end = bio.tell()
-        offsets = []
-        merged: dict[int, list[bytes]] = collections.defaultdict(list)
-        for cid, entries in index:
-            merged[cid].append(entries)
-        for cid in sorted(merged):
-            entries = b"".join(merged[cid])
-            offsets.append((cid, bio.tell()))
-            bio.write(struct.pack("<BQHI", 0x07, 6 + len(entries), cid, len(entries)))
-            bio.write(entries)
+        chunk_length = 9 + 40 + len(comp) + data_size
+        offsets, length = [], chunk_length
+        for cid, count in sizes.items():
+            offsets.append((cid, position + length))
+            length += 15 + 16 * count
+        start, end = span
         rec = BytesIO()
-        rec.write(struct.pack("<QQQQ", start, end, chunk_start, chunk_end - chunk_start))
+        rec.write(struct.pack("<QQQQ", start, end, position, chunk_length))
         rec.write(struct.pack("<I", 10 * len(offsets)))
         for cid, off in offsets:
             rec.write(struct.pack("<HQ", cid, off))
-        rec.write(struct.pack("<Q", bio.tell() - chunk_end))
+        rec.write(struct.pack("<Q", length - chunk_length))
         rec.write(struct.pack("<I", len(comp)) + comp)
-        rec.write(struct.pack("<QQ", len(data), len(records)))
+        rec.write(struct.pack("<QQ", data_size, size))
         storage.chunks.append(rec)
         storage.message_start_time = min(storage.message_start_time, start)
         storage.message_end_time = max(storage.message_end_time, end)
@@ -228,13 +266,60 @@ class _ChunkPacker:
         writer.max_timestamp = max(writer.max_timestamp, end)
         by_id = {cid: topic for topic, cid in zip(self.topics, self.ids)}
         by_id.update({cid: topic for topic, cid in self.copy_ids.items()})
-        for cid, c in counts.items():
+        for cid, c in sizes.items():
             storage.channel_stats[cid] = storage.channel_stats.get(cid, 0) + c
             writer.counts[cid] = writer.counts.get(cid, 0) + c
             self.bag.counts[by_id[cid]] = self.bag.counts.get(by_id[cid], 0) + c
         self.raw = bytearray()
         self.raw_index = collections.defaultdict(list)
         self.raw_min, self.raw_max = 2**63 - 1, 0
+        return length
+
+    def flush(self, stamps: Optional[np.ndarray] = None,
+              values: Optional[np.ndarray] = None) -> None:
+        """Write one chunk: the samples given (if any) and the copied input messages so far."""
+        n = 0 if stamps is None else len(stamps)
+        if not n and not self.raw:
+            return
+        self._begin()
+        sizes = self._index_sizes(n)
+        span = self._span(stamps)
+        blob, size, data_size = self._chunk(stamps, values)
+        bio = self.storage.bio
+        position = bio.tell()
+        bio.write(blob)
+        self._account(position, span, size, data_size, sizes)
+
+    @property
+    def reserves(self) -> bool:
+        """Whether :meth:`reserve` can place chunks: uncompressed, and no copied messages."""
+        return not self.compression and not self.copy_ids
+
+    def reserve(self, stamps: np.ndarray) -> int:
+        """Place the chunk of these samples in the file here; return its byte offset.
+
+        Only where :attr:`reserves`. Its bytes are not written: :meth:`write_at` must write them
+        there (from any process that shares the file) before the bag is closed.
+        """
+        self._begin()
+        n = len(stamps)
+        bio = self.storage.bio
+        position = bio.tell()
+        length = self._account(position, self._span(stamps), n * self.row, n * self.row,
+                               self._index_sizes(n))
+        bio.seek(position + length)
+        return position
+
+    def write_at(self, position: int, stamps: np.ndarray, values: np.ndarray) -> None:
+        """Write the chunk of these samples at ``position``, which :meth:`reserve` gave.
+
+        With ``os.pwrite`` on the bag's file: its own buffer and position are not touched.
+        """
+        view = memoryview(self._chunk(stamps, values)[0])
+        fd = self.storage.bio.fileno()
+        while view:
+            written = os.pwrite(fd, view, position)
+            view, position = view[written:], position + written
 
 
 class _ZeroVec:
@@ -253,6 +338,7 @@ class OutputBag:
     def __init__(self, path: Path, *, force: bool, messages: list[OutMsg],
                  copy_topics: dict[str, str], fast: bool = True) -> None:
         from .bagwrite import BagWriter, BagWriteError, OutputExistsError
+        self.path = path
         try:
             self.bag = BagWriter(path, force=force)
         except OutputExistsError as exc:
@@ -272,6 +358,30 @@ class OutputBag:
         self.packer = _ChunkPacker(self.bag, messages, list(copy_topics)) \
             if fast and _ChunkPacker.compatible(self.bag) else None
         self.fast = self.packer is not None
+
+    @property
+    def writes_elsewhere(self) -> bool:
+        """Whether its chunks can be written by another process (:meth:`reserve`).
+
+        With the fast packer, uncompressed (the sizes are arithmetic), and no copied inputs.
+        """
+        return self.packer is not None and self.packer.reserves
+
+    def reserve(self, stamps: np.ndarray) -> int:
+        """Place the chunk of a batch of samples in the bag; return its byte offset.
+
+        Only where :attr:`writes_elsewhere`. The batch is counted; :meth:`write_at` must write
+        its bytes before :meth:`close`.
+        """
+        return self.packer.reserve(stamps)
+
+    def write_at(self, position: int, stamps: np.ndarray, values: np.ndarray) -> None:
+        """Write the chunk :meth:`reserve` placed at ``position`` (in a forked child, say)."""
+        self.packer.write_at(position, stamps, values)
+
+    def sync(self) -> None:
+        """Write out what is buffered for the file (before a fork: no copy may write it twice)."""
+        self.bag.rosbags_writer.storage.bio.flush()
 
     def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
         """Add a batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""

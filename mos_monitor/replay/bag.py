@@ -163,7 +163,8 @@ def _replay(job: Job, result: BagResult) -> None:
                             copy_topics=copy_topics, fast=job.fast_writer)
             writers.append(out)
             csv = CsvSink(paths["csv"], force=job.force,
-                          layout=Layout.of(settings, job.csv_detail), parallel=job.parallel_csv)
+                          layout=Layout.of(settings, job.csv_detail), parallel=job.parallel_csv,
+                          bag=out)
             writers.append(csv)
             stats = _stream(job, settings, bag, topics, step_topic, out, csv, result, writers)
         except BaseException:

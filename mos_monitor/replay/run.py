@@ -285,8 +285,7 @@ class _Run:
         stamps = np.array(self.b_stamps, dtype="<u8")
         values = np.frombuffer(b"".join(self.b_packed), dtype="<f8").reshape(
             len(self.b_packed), size)
-        self.out.add_batch(stamps, values)
-        self.csv.add_batch(stamps, np.array(self.b_times),
+        self.csv.add_batch(stamps, np.array(self.b_times),     # the CSV and the output bag
                            np.array(self.b_trials, dtype=np.int64), values)
         self.b_stamps.clear()
         self.b_times.clear()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import importlib
 import io
 import math
 from pathlib import Path
@@ -18,7 +19,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from mos_monitor import replay
-from mos_monitor.io import outbag
+from mos_monitor.io import csvout, outbag
 from mos_monitor.model import MODELS
 from mos_monitor.pipeline.monitor import Monitor
 from mos_monitor.pipeline.settings import build_settings
@@ -297,6 +298,34 @@ def test_fast_packer_is_used_and_equals_the_slow_path(output_bag, bags, tmp_path
     assert results[True] == results[False]
 
 
+def test_output_bag_written_by_the_csv_child_equals_the_one_written_here(
+        bags, tmp_path, monkeypatch):
+    """The CSV child writes the output bag's chunks where this process placed them.
+
+    The same bytes as when this process packs and writes them (no child, as in a --jobs
+    worker).
+    """
+    args, rcl_args = replay_cli.parse_args([str(bags["large"])])
+    values, topics = replay_cli.configuration(args, rcl_args)
+    placed = []
+    reserve = outbag.OutputBag.reserve
+    monkeypatch.setattr(outbag.OutputBag, "reserve",
+                        lambda self, stamps: placed.append(len(stamps)) or reserve(self, stamps))
+    monkeypatch.setattr(importlib.import_module("mos_monitor.replay.run"), "BATCH", 128)
+    files = {}
+    for parallel in (True, False):
+        job = replay_one.Job(str(bags["large"]), "x", str(tmp_path / str(parallel)), values,
+                             topics, None, False, False, False, False, parallel_csv=parallel)
+        res = replay_one.replay_bag(job)
+        assert res.code == 0, res.lines
+        files[parallel] = (tmp_path / str(parallel) / "x_mos" / "x_mos.mcap").read_bytes()
+        if parallel:
+            assert sum(placed) == res.computed and len(placed) > 2   # every chunk by the child
+        else:
+            assert sum(placed) == res.computed                      # none more
+    assert files[True] == files[False]
+
+
 def test_summary_window_and_step(bags, tmp_path):
     code, text = run(bags["large"], "-o", tmp_path, "--no-figure")
     assert code == 0, text
@@ -475,7 +504,7 @@ def test_folder_of_bags_in_parallel(bags, tmp_path):
 def test_crash_leaves_no_complete_looking_output(bags, tmp_path, monkeypatch):
     def boom(self, *args):
         raise RuntimeError("simulated crash")
-    monkeypatch.setattr(outbag.OutputBag, "add_batch", boom)
+    monkeypatch.setattr(csvout.CsvSink, "add_batch", boom)      # every batch goes through it
     code = replay.main([str(bags["large"]), "-o", str(tmp_path), "--no-figure"])
     assert code == replay.EXIT_INTERNAL
     assert list(tmp_path.iterdir()) == []

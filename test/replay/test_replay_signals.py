@@ -197,6 +197,24 @@ def test_disk_full_in_the_output_bag(bag, tmp_path, monkeypatch, capfd, batch):
     assert outputs_left(tmp_path / "out") == []
 
 
+def test_disk_full_where_the_csv_child_writes_the_output_bag(bag, tmp_path, monkeypatch,
+                                                             capfd):
+    """The disk fills while the CSV child writes an output-bag chunk (OutputBag.write_at).
+
+    The message names the output bag, not the CSV, whose rows were all written.
+    """
+    real = os.pwrite
+
+    def pwrite(fd, data, offset):
+        if os.path.basename(os.readlink(f"/proc/self/fd/{fd}")).endswith(".mcap"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd, data, offset)
+    monkeypatch.setattr(os, "pwrite", pwrite)
+    failed_cleanly(capfd, f"{tmp_path / 'out' / 'trial_mos'}: cannot write the output bag: No "
+                   "space left on device", bag, "-o", tmp_path / "out", "--no-figure")
+    assert outputs_left(tmp_path / "out") == []
+
+
 @pytest.mark.parametrize("parallel", [True, False])
 def test_disk_full_in_the_figure(bag, tmp_path, monkeypatch, capfd, parallel):
     """The figure child (or, inside --jobs workers, the worker itself) writes onto a full disk.
