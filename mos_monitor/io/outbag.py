@@ -28,6 +28,10 @@ class _ChunkPacker:
     then one strided assignment per variable field. The message index of each channel is
     arithmetic (row offset + record offset). Input messages copied through (``--copy-inputs``)
     are appended as raw records to the same chunk.
+
+    An uncompressed chunk of samples has sizes that are arithmetic too, so the replay places it
+    in the file here (:meth:`reserve`: the summary and counts) while the CSV child makes and
+    writes its bytes (:meth:`write_at`), off the main process (``docs/performance.md``).
     """
 
     def __init__(self, bag, messages: list[OutMsg], copy_topics: Sequence[str]) -> None:
