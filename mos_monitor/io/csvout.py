@@ -43,6 +43,7 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
     # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
     # sees end-of-file (and the child ends) if the parent dies without saying goodbye
     parent_end.close()
+    status = ("ok",)
     try:
         with open(path, "w", encoding="utf-8", newline="") as f:
             f.write(header)
@@ -56,24 +57,17 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
                 if position is not None:
                     try:
                         bag.write_at(position, stamps, values)
-                    except OSError as exc:
+                    except OSError as exc:          # said of the bag, not of the CSV
                         status = failure(exc) + ("output bag", str(bag.path))
-                        raise _Reported from None
-        status = ("ok",)
+                        break
     except EOFError:              # the parent is gone: nobody to tell
         return
-    except _Reported:
-        pass
     except BaseException as exc:  # noqa: BLE001 - reported to the parent, never printed here
         status = failure(exc)
     try:
         conn.send(status)
     except OSError:
         pass
-
-
-class _Reported(Exception):
-    """The child's status says what went wrong already."""
 
 
 class CsvSink:
