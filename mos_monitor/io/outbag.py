@@ -17,6 +17,18 @@ from .atomic import OutputError
 from ..pipeline.outputs import bos_corners, BOS_FRAME, encode, OutMsg
 
 
+# The MCAP records of a chunk, as :class:`_ChunkPacker` writes them and places them (their sizes
+# are arithmetic: :meth:`_ChunkPacker.reserve`): a record is its opcode (1 byte) and length (8);
+# a chunk record's fixed fields are start, end, uncompressed size (8 each), CRC and compression
+# name length (4 each), then the name, then the data's length (8) and the data; a message
+# index record is the record head, the channel id (2) and the entries' length (4), then its
+# entries of log time and offset (8 each).
+_RECORD_HEAD = 1 + 8
+_CHUNK_FIXED = 8 + 8 + 8 + 4 + 4 + 8
+_INDEX_HEAD = _RECORD_HEAD + 2 + 4
+_INDEX_ENTRY = 8 + 8
+
+
 class _ChunkPacker:
     """Builder of MCAP chunks of fixed-size message records, with numpy.
 
@@ -41,6 +53,9 @@ class _ChunkPacker:
         self.ids = [bag.connection_id(m.topic) for m in messages]
         self.topics = [m.topic for m in messages]
         self.copy_ids = {t: bag.connection_id(t) for t in copy_topics}
+        #: the topic of each channel id (the bag's counts are per topic)
+        self.topic_of = {cid: topic for topic, cid in zip(self.topics, self.ids)}
+        self.topic_of.update({cid: topic for topic, cid in self.copy_ids.items()})
         self.compression = storage.compression
         self.compressor = storage.compressor
         template = bytearray()
@@ -219,9 +234,9 @@ class _ChunkPacker:
         data = self.compressor(records) if self.compression else records
         start, end = self._span(stamps)
         comp = self.compression.encode()
-        out = [struct.pack("<BQQQQII", 0x06, 40 + len(comp) + len(data), start, end, len(records),
-                           zlib.crc32(records), len(comp)), comp, struct.pack("<Q", len(data)),
-               data]
+        out = [struct.pack("<BQQQQII", 0x06, _CHUNK_FIXED + len(comp) + len(data), start, end,
+                           len(records), zlib.crc32(records), len(comp)), comp,
+               struct.pack("<Q", len(data)), data]
         index: dict[int, list[bytes]] = collections.defaultdict(list)
         if n:
             rows = np.arange(n, dtype=np.uint64) * np.uint64(self.row)
@@ -235,7 +250,8 @@ class _ChunkPacker:
             index[cid].append(b"".join(struct.pack("<QQ", t, base + o) for t, o in items))
         for cid in sorted(index):
             entries = b"".join(index[cid])
-            out.append(struct.pack("<BQHI", 0x07, 6 + len(entries), cid, len(entries)))
+            out.append(struct.pack("<BQHI", 0x07, _INDEX_HEAD - _RECORD_HEAD + len(entries), cid,
+                                   len(entries)))
             out.append(entries)
         return b"".join(out), len(records), len(data)
 
@@ -249,11 +265,11 @@ class _ChunkPacker:
         """
         storage, writer = self.storage, self.writer
         comp = self.compression.encode()
-        chunk_length = 9 + 40 + len(comp) + data_size
+        chunk_length = _RECORD_HEAD + _CHUNK_FIXED + len(comp) + data_size
         offsets, length = [], chunk_length
         for cid, count in sizes.items():
             offsets.append((cid, position + length))
-            length += 15 + 16 * count
+            length += _INDEX_HEAD + _INDEX_ENTRY * count
         start, end = span
         rec = BytesIO()
         rec.write(struct.pack("<QQQQ", start, end, position, chunk_length))
@@ -268,12 +284,11 @@ class _ChunkPacker:
         storage.message_end_time = max(storage.message_end_time, end)
         writer.min_timestamp = min(writer.min_timestamp, start)
         writer.max_timestamp = max(writer.max_timestamp, end)
-        by_id = {cid: topic for topic, cid in zip(self.topics, self.ids)}
-        by_id.update({cid: topic for topic, cid in self.copy_ids.items()})
         for cid, c in sizes.items():
             storage.channel_stats[cid] = storage.channel_stats.get(cid, 0) + c
             writer.counts[cid] = writer.counts.get(cid, 0) + c
-            self.bag.counts[by_id[cid]] = self.bag.counts.get(by_id[cid], 0) + c
+            topic = self.topic_of[cid]
+            self.bag.counts[topic] = self.bag.counts.get(topic, 0) + c
         self.raw = bytearray()
         self.raw_index = collections.defaultdict(list)
         self.raw_min, self.raw_max = 2**63 - 1, 0
@@ -384,8 +399,12 @@ class OutputBag:
         self.packer.write_at(position, stamps, values)
 
     def sync(self) -> None:
-        """Write out what is buffered for the file (before a fork: no copy may write it twice)."""
-        self.bag.rosbags_writer.storage.bio.flush()
+        """Write out what is buffered for the file (before a fork: no copy may write it twice).
+
+        Only the fast packer's file is written by another process; the fallback's is not.
+        """
+        if self.packer is not None:
+            self.packer.storage.bio.flush()
 
     def add_batch(self, stamps: np.ndarray, values: np.ndarray) -> None:
         """Add a batch of samples: stamps (uint64 ns) and their vectors (float64 rows)."""
