@@ -196,7 +196,8 @@ def _is_bag_dir(path: Path) -> bool:
 def discover_bags(paths: Sequence[str | os.PathLike[str]]) -> list[Path]:
     """Expand arguments into bags.
 
-    A bag directory or a ``.mcap``/``.db3`` file is one bag; any other directory is searched
+    A bag directory or a storage file (``.mcap``, ``.db3``, either as rosbag2's file compression
+    leaves it with ``.zstd`` added) is one bag; any other directory is searched
     (recursively, sorted by name) for bags. The order is deterministic: arguments in order,
     each directory's bags sorted by path.
 
@@ -232,6 +233,6 @@ def _search(directory: Path) -> list[Path]:
                 found.append(entry)
             else:
                 found.extend(_search(entry))
-        elif entry.suffix in STORAGE_SUFFIXES and entry.is_file():
+        elif _is_storage(entry) and entry.is_file():    # also a file-compressed .mcap.zstd
             found.append(entry)
     return found

@@ -126,7 +126,8 @@ def _unique_stems(bags: Sequence[Path]) -> list[str]:
     stems: list[str] = []
     taken = {"summary"}
     for bag in bags:
-        stem = bag.stem if bag.is_file() else bag.name
+        # a file's name without its storage suffix (and rosbag2's .zstd of file compression)
+        stem = Path(bag.name.removesuffix(".zstd")).stem if bag.is_file() else bag.name
         candidate, k = stem, 1
         while candidate in taken:
             k += 1

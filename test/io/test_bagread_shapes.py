@@ -11,7 +11,7 @@ import shutil
 import pytest
 from rosbags.rosbag2 import Reader
 
-from mos_monitor.io.bagread import open_bag
+from mos_monitor.io.bagread import discover_bags, open_bag
 
 # (name, how to write it, whether rosbags.rosbag2.Reader itself reads the result)
 SHAPES = {
@@ -164,6 +164,29 @@ def test_a_bare_mcap_under_another_name(writers, sample_messages, tmp_path):
     shutil.copy(path, other)
     got, report, _ = read_all(other)
     assert got == sample_messages and report.complete
+
+
+def test_bare_storage_files_in_a_folder_are_bags(writers, sample_messages, tmp_path):
+    """A folder of single files, file-compressed ones too, as people copy them out of bags.
+
+    Each is found and read whole; none is skipped.
+    """
+    zstd_bag = writers.rosbag2(tmp_path / "z", sample_messages, compression_mode="file")
+    db3_bag = writers.rosbags(tmp_path / "d", sample_messages, storage="sqlite3",
+                              compression_mode="file")
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    writers.mcap(folder / "a.mcap", sample_messages)
+    (zstd, ) = zstd_bag.glob("*.mcap.zstd")
+    (db3, ) = db3_bag.glob("*.db3.zstd")
+    shutil.copy(zstd, folder / "b.mcap.zstd")
+    shutil.copy(db3, folder / "c.db3.zstd")
+    (folder / "notes.txt.zstd").write_bytes(b"x")
+    found = discover_bags([folder])
+    assert found == [folder / "a.mcap", folder / "b.mcap.zstd", folder / "c.db3.zstd"]
+    for path in found:
+        got, report, _ = read_all(path)
+        assert got == sample_messages and report.complete
 
 
 def test_stopping_early_counts_what_was_taken(writers, sample_messages, tmp_path):

@@ -257,6 +257,25 @@ def test_same_named_bags_and_a_bag_named_summary_get_distinct_outputs(tmp_path):
                      "a_summary.csv", "summary.csv", "summary_2.csv", "summary_2_summary.csv"]
 
 
+def test_a_folder_of_bare_files_compressed_ones_too_is_replayed_whole(tmp_path):
+    """Files copied out of bags (one of them file-compressed, ``.mcap.zstd``): none skipped.
+
+    Each gets outputs named after the file without its suffixes.
+    """
+    import shutil
+    from mos_monitor.io.bagfiles import zstd
+    src = sample_bags() / "small_backward" / "small_backward.mcap"
+    folder = tmp_path / "in"
+    folder.mkdir()
+    shutil.copy(src, folder / "a.mcap")
+    (folder / "b.mcap.zstd").write_bytes(zstd.compress(src.read_bytes()))
+    code, text = run(folder, "-o", tmp_path / "out", "--no-figure", "-q")
+    assert code == 0, text
+    names = sorted(p.name for p in (tmp_path / "out").glob("*.csv"))
+    assert names == ["a.csv", "a_summary.csv", "b.csv", "b_summary.csv", "summary.csv"]
+    assert (tmp_path / "out" / "a.csv").read_bytes() == (tmp_path / "out" / "b.csv").read_bytes()
+
+
 def test_output_inside_the_input_folder_is_a_clear_error(tmp_path):
     import shutil
     shutil.copytree(sample_bags() / "small_backward", tmp_path / "sess" / "t1")
