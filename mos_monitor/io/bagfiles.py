@@ -20,7 +20,7 @@ if sys.version_info >= (3, 14):  # pragma: no cover
 else:
     from backports import zstd  # rosbags' own zstd dependency
 
-__all__ = ["BagError", "Layout", "discover_bags", "layout", "plain_copy"]
+__all__ = ["BagError", "Layout", "discover_bags", "file_stem", "layout", "plain_copy"]
 
 STORAGE_SUFFIXES = (".mcap", ".db3")
 _SPLIT = re.compile(r"^(?P<stem>.*)_(?P<index>\d+)\.(mcap|db3)(\.zstd)?$")
@@ -65,13 +65,21 @@ def split_key(path: Path) -> tuple[str, int]:
     m = _SPLIT.match(path.name)
     if m:
         return m.group("stem"), int(m.group("index"))
-    name = path.name[:-5] if path.name.endswith(".zstd") else path.name
-    return name.rsplit(".", 1)[0], -1
+    return _uncompressed_name(path).rsplit(".", 1)[0], -1
+
+
+def _uncompressed_name(path: Path) -> str:
+    """Return the file's name without the ``.zstd`` that rosbag2's file compression adds."""
+    return path.name.removesuffix(".zstd")
+
+
+def file_stem(path: Path) -> str:
+    """Return a storage file's name without its suffixes: ``trial.mcap.zstd`` -> ``trial``."""
+    return Path(_uncompressed_name(path)).stem
 
 
 def _is_storage(path: Path) -> bool:
-    name = path.name[:-5] if path.name.endswith(".zstd") else path.name
-    return name.endswith(STORAGE_SUFFIXES)
+    return _uncompressed_name(path).endswith(STORAGE_SUFFIXES)
 
 
 def _read_metadata(path: Path) -> tuple[Optional[dict], str]:

@@ -218,13 +218,13 @@ class _ChunkPacker:
             sizes[cid] += len(items)
         return dict(sorted(sizes.items()))
 
-    def _chunk(self, stamps: Optional[np.ndarray],
-               values: Optional[np.ndarray]) -> tuple[bytes, int, int]:
+    def _chunk(self, stamps: Optional[np.ndarray], values: Optional[np.ndarray],
+               span: tuple[int, int]) -> tuple[bytes, int, int]:
         """Return the bytes of a chunk of these samples and the copied messages so far.
 
-        The chunk record and its message index records; and the bytes of its records,
-        uncompressed and as stored. It changes nothing here, so it may run in another process
-        (see :meth:`write_at`).
+        ``span``: its first and last log time (:meth:`_span`). The chunk record and its message
+        index records; and the bytes of its records, uncompressed and as stored. It changes
+        nothing here, so it may run in another process (see :meth:`write_at`).
         """
         n = 0 if stamps is None else len(stamps)
         parts = [self._pack_samples(stamps, values)] if n else []
@@ -232,7 +232,7 @@ class _ChunkPacker:
             parts.append(bytes(self.raw))
         records = b"".join(parts)
         data = self.compressor(records) if self.compression else records
-        start, end = self._span(stamps)
+        start, end = span
         comp = self.compression.encode()
         out = [struct.pack("<BQQQQII", 0x06, _CHUNK_FIXED + len(comp) + len(data), start, end,
                            len(records), zlib.crc32(records), len(comp)), comp,
@@ -303,7 +303,7 @@ class _ChunkPacker:
         self._begin()
         sizes = self._index_sizes(n)
         span = self._span(stamps)
-        blob, size, data_size = self._chunk(stamps, values)
+        blob, size, data_size = self._chunk(stamps, values, span)
         bio = self.storage.bio
         position = bio.tell()
         bio.write(blob)
@@ -334,7 +334,7 @@ class _ChunkPacker:
 
         With ``os.pwrite`` on the bag's file: its own buffer and position are not touched.
         """
-        view = memoryview(self._chunk(stamps, values)[0])
+        view = memoryview(self._chunk(stamps, values, self._span(stamps))[0])
         fd = self.storage.bio.fileno()
         while view:
             written = os.pwrite(fd, view, position)

@@ -16,6 +16,7 @@ from .constants import (
 )
 from .summary import format_table, write_csv
 from ..io.atomic import AtomicFile, OutputError, OutputLock
+from ..io.bagfiles import file_stem
 from ..io.bagread import BagError, discover_bags
 from ..io.children import child_signals, STOP, STOP_SIGNALS, stopped
 from ..model import ConfigurationError
@@ -126,8 +127,7 @@ def _unique_stems(bags: Sequence[Path]) -> list[str]:
     stems: list[str] = []
     taken = {"summary"}
     for bag in bags:
-        # a file's name without its storage suffix (and rosbag2's .zstd of file compression)
-        stem = Path(bag.name.removesuffix(".zstd")).stem if bag.is_file() else bag.name
+        stem = file_stem(bag) if bag.is_file() else bag.name
         candidate, k = stem, 1
         while candidate in taken:
             k += 1
