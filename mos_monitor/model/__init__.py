@@ -10,7 +10,8 @@ Inkol & Vallis (2019) adjusted dynamic margin of stability. Start with
 from .errors import ConfigurationError
 from .kinematics import onset_crossing_time, peak_planned_velocity, planned_speed, planned_velocity
 from .margins import (
-    axis_margins, AxisMargin, AxisMarginArrays, bos, Bounds, MarginEvaluator, ModelMargins, xcom,
+    axis_margins, AxisMargin, AxisMarginArrays, bos, Bounds, MarginEvaluator, MarginVector,
+    ModelMargins, xcom,
 )
 from .perturbation import (
     AXES, AxisSchedule, CompiledSchedule, PerturbationProfile, Pulse, pulses_from_pairs,
@@ -22,9 +23,9 @@ from .trajectory import com_trajectory
 
 __all__ = [
     "AXES", "AxisMargin", "AxisMarginArrays", "AxisSchedule", "Bounds", "CompiledSchedule",
-    "ConfigurationError", "G", "MODELS", "MarginEvaluator", "ModelMargins", "PendulumConstants",
-    "PerturbationProfile", "Pulse", "STATIONARY", "SampledWaveform", "Subject", "all_constants",
-    "axis_margins", "bos", "com_trajectory", "load_profiles", "onset_crossing_time",
-    "parse_profiles", "peak_planned_velocity", "planned_speed", "planned_velocity",
-    "pulses_from_pairs", "xcom",
+    "ConfigurationError", "G", "MODELS", "MarginEvaluator", "MarginVector", "ModelMargins",
+    "PendulumConstants", "PerturbationProfile", "Pulse", "STATIONARY", "SampledWaveform",
+    "Subject", "all_constants", "axis_margins", "bos", "com_trajectory", "load_profiles",
+    "onset_crossing_time", "parse_profiles", "peak_planned_velocity", "planned_speed",
+    "planned_velocity", "pulses_from_pairs", "xcom",
 ]

@@ -13,7 +13,9 @@ Two paths, same numbers (tested to 1e-12 m):
 
 * :func:`axis_margins` — numpy arrays of samples (analysis, tests, plots);
 * :class:`MarginEvaluator` — one sample at a time in plain floats, all models and axes at once;
-  the live node and the bag replay both call it for every CoM sample.
+  the live node and the bag replay both call it for every CoM sample
+  (:meth:`~MarginEvaluator.evaluate_flat`: one flat list, in :class:`MarginVector` order, which
+  the outputs' vector starts with; :meth:`~MarginEvaluator.evaluate`: the same as named tuples).
 """
 
 from __future__ import annotations
@@ -152,6 +154,47 @@ class ModelMargins(NamedTuple):
     min: float  # noqa: A003 -- ξmin, public API; a field does not shadow min()
 
 
+@dataclass(frozen=True)
+class MarginVector:
+    """The order of one sample's margins as a flat list (:meth:`MarginEvaluator.evaluate_flat`).
+
+    Per model in :data:`MODELS` order: per enabled axis the five :class:`AxisMargin` fields
+    (``xcom, bos_upper, bos_lower, plus, minus``), then the model's ξmin. So with ``n_axes``
+    axes a model takes ``5 * n_axes + 1`` numbers, all in m.
+    """
+
+    n_axes: int
+
+    @property
+    def block(self) -> int:
+        """Numbers per model."""
+        return len(AxisMargin._fields) * self.n_axes + 1
+
+    @property
+    def size(self) -> int:
+        """Numbers per sample."""
+        return len(MODELS) * self.block
+
+    def field(self, model: int, axis: int, name: str) -> int:
+        """Index of ``name`` (an :class:`AxisMargin` field) of ``model`` on ``axis``."""
+        return model * self.block + len(AxisMargin._fields) * axis + AxisMargin._fields.index(name)
+
+    def minimum(self, model: int) -> int:
+        """Index of ``model``'s ξmin."""
+        return model * self.block + self.block - 1
+
+    def unflatten(self, values: Sequence[float]) -> tuple[ModelMargins, ...]:
+        """Return the :class:`ModelMargins` of every model from a flat list."""
+        width = len(AxisMargin._fields)
+        out = []
+        for k, name in enumerate(MODELS):
+            base = k * self.block
+            axes = tuple(AxisMargin(*values[base + width * a:base + width * (a + 1)])
+                         for a in range(self.n_axes))
+            out.append(ModelMargins(name, axes, values[base + self.block - 1]))
+        return tuple(out)
+
+
 class MarginEvaluator:
     """Every model's margins for one CoM sample, in plain floats.
 
@@ -195,7 +238,7 @@ class MarginEvaluator:
         self.bounds = {a: bounds[a] for a in axes}
         self.profile = profile
         self.constants = all_constants(subject)
-        # For each model: (name, Ω, ((Δ function or None, its end, upper, lower) per axis)); None
+        # For each model: (Ω, ((Δ function or None, its end, upper, lower) per axis)); None
         # where Δ ≡ 0 (Hof, or an axis the profile does not move), so the hot loop skips the
         # call, as it does from the end of the schedule on (where Δ is exactly 0 too).
         plan = []
@@ -206,8 +249,10 @@ class MarginEvaluator:
                 compiled = profile.axis(a).compile(c.omega, c.gain)
                 per_axis.append((None if compiled.is_zero else compiled.delta_at, compiled.end,
                                  self.bounds[a].upper, self.bounds[a].lower))
-            plan.append((name, c.omega, tuple(per_axis)))
-        self._plan = tuple(plan)
+            plan.append((c.omega, tuple(per_axis)))
+        self._flat_plan = tuple(plan)
+        #: the order of :meth:`evaluate_flat`'s list
+        self.vector = MarginVector(len(axes))
 
     def with_profile(self, profile: PerturbationProfile) -> "MarginEvaluator":
         """Return the same subject and bounds with another perturbation."""
@@ -220,13 +265,13 @@ class MarginEvaluator:
         """
         return MarginEvaluator(self.subject, bounds, self.profile, self.axes)
 
-    def evaluate(
+    def evaluate_flat(
         self,
         t_trial: Optional[float],
         positions: Sequence[float],
         velocities: Sequence[float],
-    ) -> tuple[ModelMargins, ...]:
-        """Margins of every model in :data:`MODELS` order for one sample.
+    ) -> list[float]:
+        """Margins of every model for one sample, as a flat list in :class:`MarginVector` order.
 
         Parameters
         ----------
@@ -243,12 +288,10 @@ class MarginEvaluator:
             raise ValueError(
                 f"expected one position and one velocity per enabled axis {self.axes}, got "
                 f"{len(positions)} and {len(velocities)}")
-        # Plain floats and tuple.__new__ (C level) for the named tuples: this runs for every
-        # CoM sample in the node and the replay.
-        make = tuple.__new__
-        out = []
-        for name, omega, plan in self._plan:
-            axes_out = []
+        # Plain floats into one list: this runs for every CoM sample in the node and the replay
+        out: list[float] = []
+        extend, append = out.extend, out.append
+        for omega, plan in self._flat_plan:
             lowest = math.inf
             for (delta_at, end, upper, lower), x, v in zip(plan, positions, velocities):
                 delta = (0.0 if delta_at is None or t_trial is None or t_trial >= end
@@ -258,10 +301,23 @@ class MarginEvaluator:
                 lo = lower + delta
                 plus = hi - gamma
                 minus = gamma - lo
-                axes_out.append(make(AxisMargin, (gamma, hi, lo, plus, minus)))
+                extend((gamma, hi, lo, plus, minus))
                 if plus < lowest:
                     lowest = plus
                 if minus < lowest:
                     lowest = minus
-            out.append(make(ModelMargins, (name, tuple(axes_out), lowest)))
-        return tuple(out)
+            append(lowest)
+        return out
+
+    def evaluate(
+        self,
+        t_trial: Optional[float],
+        positions: Sequence[float],
+        velocities: Sequence[float],
+    ) -> tuple[ModelMargins, ...]:
+        """Margins of every model in :data:`MODELS` order for one sample, as named tuples.
+
+        The same numbers as :meth:`evaluate_flat` (it is computed by it); the parameters are
+        the same.
+        """
+        return self.vector.unflatten(self.evaluate_flat(t_trial, positions, velocities))

@@ -109,6 +109,8 @@ class Monitor(TrialControl):
         self._evaluator = MarginEvaluator(settings.subject, self._bounds, STATIONARY,
                                           settings.axes)
         self._trial_evaluator = self._evaluator
+        #: where each model's ξmin is in the evaluator's flat list
+        self._min_index = [self._evaluator.vector.minimum(k) for k in range(len(MODELS))]
         self._trials_begun = -1
         self.trial = self._new_trial()
         #: the onset being waited for (onset.source platform), or None
@@ -438,12 +440,12 @@ class Monitor(TrialControl):
             return
         start = trial.start_ns
         t_trial = None if start is None else (stamp_ns - start) * 1e-9
-        margins = evaluator.evaluate(t_trial, rel_pos, rel_vel)
+        values = evaluator.evaluate_flat(t_trial, rel_pos, rel_vel)
         # per model: the debounced step flag, and (in a trial) the trial's lowest margin
         step = []
         minimum, debounce = trial.minimum, trial.debounce
-        for k, m in enumerate(margins):
-            lowest = m.min
+        for k, i in enumerate(self._min_index):
+            lowest = values[i]
             step.append(debounce[k].update(lowest < 0.0))
             if start is not None and lowest < minimum[k][0]:
                 minimum[k] = (lowest, stamp_ns)
@@ -453,5 +455,5 @@ class Monitor(TrialControl):
             if trial.first_step_ns is None and step[self._primary]:
                 trial.first_step_ns = stamp_ns
         self.published += 1
-        self.emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, margins, step,
+        self.emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, values, step,
                                 self._primary, trial))

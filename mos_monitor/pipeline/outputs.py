@@ -19,7 +19,7 @@ from typing import Any, Callable, Sequence
 from .monitor import AXIS_DIRECTIONS, MonitorSample
 from .settings import MonitorSettings
 from ..io import cdr
-from ..model import MODELS
+from ..model import MarginVector, MODELS
 
 #: frame_id of ~/xcom and ~/bos: the platform (base-of-support) frame, x forward, y left.
 BOS_FRAME = "bos"
@@ -35,11 +35,14 @@ class Layout:
 
     The vector, built per CoM sample by :meth:`build` (floats; flags as bools):
 
-    * per model (:data:`MODELS` order): per enabled axis ``plus, minus``; then ``min``,
-      ``step`` — exactly the CSV's mandated columns, in CSV order;
-    * the CoM position, then velocity, relative to the platform, per axis;
-    * the primary model's ``xcom, bos_upper, bos_lower`` per axis (for ~/xcom and ~/bos);
-    * with ``detail``: every model's ``xcom, bos_upper, bos_lower`` per axis.
+    * every model's margins as the evaluator gives them
+      (:class:`~mos_monitor.model.margins.MarginVector`: per model, per enabled axis
+      ``xcom, bos_upper, bos_lower, plus, minus``, then ``min``);
+    * the debounced ``step`` flag per model (:data:`MODELS` order);
+    * the CoM position, then velocity, relative to the platform, per axis.
+
+    The CSV takes its columns from it in its own order (:meth:`csv_columns`); ``detail`` adds
+    each model's ``xcom`` and adjusted bounds there.
     """
 
     axes: tuple[str, ...]
@@ -57,64 +60,47 @@ class Layout:
         return len(self.axes)
 
     @property
+    def margins(self) -> MarginVector:
+        """Return the order of the margins at the head of the vector."""
+        return MarginVector(self.na)
+
+    @property
     def packing(self) -> struct.Struct:
         """Return the packing of the vector: :attr:`size` little-endian float64 (flags 0/1)."""
         return struct.Struct(f"<{self.size}d")
 
-    @property
-    def block(self) -> int:
-        return 2 * self.na + 2
-
     def plus(self, model: int, axis: int) -> int:
-        return model * self.block + 2 * axis
+        return self.margins.field(model, axis, "plus")
 
     def minus(self, model: int, axis: int) -> int:
-        return self.plus(model, axis) + 1
+        return self.margins.field(model, axis, "minus")
 
     def minimum(self, model: int) -> int:
-        return model * self.block + 2 * self.na
+        return self.margins.minimum(model)
 
     def step(self, model: int) -> int:
-        return self.minimum(model) + 1
+        return self.margins.size + model
 
     def position(self, axis: int) -> int:
-        return len(MODELS) * self.block + axis
+        return self.margins.size + len(MODELS) + axis
 
     def velocity(self, axis: int) -> int:
-        return len(MODELS) * self.block + self.na + axis
+        return self.margins.size + len(MODELS) + self.na + axis
 
     def primary_field(self, axis: int, name: str) -> int:
         """Index of the primary model's ``xcom``, ``bos_upper`` or ``bos_lower``."""
-        return (len(MODELS) * self.block + 2 * self.na + 3 * axis
-                + ("xcom", "bos_upper", "bos_lower").index(name))
+        return self.margins.field(self.primary, axis, name)
 
     def detail_field(self, model: int, axis: int, name: str) -> int:
-        return (len(MODELS) * self.block + 5 * self.na + 3 * (model * self.na + axis)
-                + ("xcom", "bos_upper", "bos_lower").index(name))
+        return self.margins.field(model, axis, name)
 
     @property
     def size(self) -> int:
-        return len(MODELS) * self.block + 5 * self.na + (3 * len(MODELS) * self.na
-                                                         if self.detail else 0)
+        return self.margins.size + len(MODELS) + 2 * self.na
 
     def build(self, sample: MonitorSample) -> list:
         """Return the vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
-        vec: list = []
-        extend, append = vec.extend, vec.append
-        for m, s in zip(sample.margins, sample.step):
-            for am in m.axes:
-                extend(am[3:])                    # AxisMargin: xcom, upper, lower, plus, minus
-            append(m.min)
-            append(s)
-        extend(sample.position)
-        extend(sample.velocity)
-        for am in sample.margins[self.primary].axes:
-            extend(am[:3])
-        if self.detail:
-            for m in sample.margins:
-                for am in m.axes:
-                    extend(am[:3])
-        return vec
+        return [*sample.values, *sample.step, *sample.position, *sample.velocity]
 
     # -- CSV ------------------------------------------------------------------------------------
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Optional
 
-from ..model import ModelMargins, MODELS
+from ..model import MarginVector, ModelMargins, MODELS
 from ..model.perturbation import PerturbationProfile
 
 
@@ -66,8 +66,10 @@ class MonitorSample:
         CoM position relative to the platform on each enabled axis, m.
     velocity
         CoM velocity relative to the platform on each enabled axis, m/s.
-    margins
-        One :class:`ModelMargins` per model, in :data:`MODELS` order.
+    values
+        Every model's margins as one flat list, in
+        :class:`~mos_monitor.model.margins.MarginVector` order (:attr:`margins` has them as
+        named tuples).
     step
         The debounced step-predicted flag per model, in :data:`MODELS` order.
     primary
@@ -81,10 +83,15 @@ class MonitorSample:
     t_trial: Optional[float]
     position: tuple[float, ...]
     velocity: tuple[float, ...]
-    margins: tuple[ModelMargins, ...]
+    values: list[float]
     step: tuple[bool, ...]
     primary: int
     trial: TrialState
+
+    @property
+    def margins(self) -> tuple[ModelMargins, ...]:
+        """One :class:`ModelMargins` per model, in :data:`MODELS` order."""
+        return MarginVector(len(self.position)).unflatten(self.values)
 
     @property
     def primary_margins(self) -> ModelMargins:

@@ -292,3 +292,41 @@ def test_evaluator_refuses_a_sample_with_the_wrong_number_of_axes():
                          {"sagittal": Bounds(0.2, -0.06), "frontal": Bounds(0.15, -0.15)})
     with pytest.raises(ValueError, match="one position and one velocity per enabled axis"):
         ev.evaluate(0.0, (0.0,), (0.0,))
+
+
+def test_flat_margins_are_in_the_documented_order(adult):
+    """evaluate_flat: per model (xcom, bos_upper, bos_lower, plus, minus) per axis, then ξmin.
+
+    Stationary, so the bounds are the static ones; γ = x + v/Ω worked by hand per model.
+    """
+    ev = MarginEvaluator(adult, {"sagittal": SAGITTAL, "frontal": FRONTAL})
+    flat = ev.evaluate_flat(None, [0.05, -0.02], [0.3, 0.1])
+    assert len(flat) == ev.vector.size == len(MODELS) * 11
+    constants = all_constants(adult)
+    for k, model in enumerate(MODELS):
+        w = constants[model].omega
+        g_s, g_f = 0.05 + 0.3 / w, -0.02 + 0.1 / w
+        expected = [g_s, 0.20, -0.066, 0.20 - g_s, g_s + 0.066,
+                    g_f, 0.12, -0.13, 0.12 - g_f, g_f + 0.13]
+        expected.append(min(expected[3], expected[4], expected[8], expected[9]))
+        assert flat[11 * k:11 * (k + 1)] == pytest.approx(expected, abs=1e-15)
+
+
+def test_the_flat_vector_and_the_named_tuples_agree_field_by_field(adult, two_axis_profile):
+    from mos_monitor.model import AxisMargin, MarginVector
+    ev = MarginEvaluator(adult, {"sagittal": SAGITTAL, "frontal": FRONTAL}, two_axis_profile)
+    vector = ev.vector
+    indices = [vector.field(k, a, name) for k in range(len(MODELS)) for a in range(2)
+               for name in AxisMargin._fields] + [vector.minimum(k) for k in range(len(MODELS))]
+    assert sorted(indices) == list(range(vector.size))          # every number once
+    for t in (None, 1.9, 2.25, 2.55, 2.8, 4.0):
+        flat = ev.evaluate_flat(t, [0.05, 0.01], [0.4, -0.2])
+        named = ev.evaluate(t, [0.05, 0.01], [0.4, -0.2])
+        for k, m in enumerate(named):
+            assert m.model == MODELS[k]
+            assert flat[vector.minimum(k)] == m.min
+            for a, am in enumerate(m.axes):
+                for name in AxisMargin._fields:
+                    assert flat[vector.field(k, a, name)] == getattr(am, name)
+    assert MarginVector(1).unflatten(list(range(MarginVector(1).size)))[2] == (
+        "sh", (AxisMargin(12, 13, 14, 15, 16),), 17)
