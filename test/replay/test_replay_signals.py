@@ -277,3 +277,57 @@ def test_a_second_signal_lets_the_cleanup_finish_and_a_third_ends_at_once(monkey
     stop(signal.SIGINT, None)
     assert exits == [replay.EXIT_INTERRUPTED]
     assert "stopped at once; temporary files" in capfd.readouterr().err
+
+
+def test_the_csv_and_figure_children_run_at_a_lower_priority(bag, tmp_path, monkeypatch):
+    """Each helper child lowers its own CPU priority by HELPER_NICENESS; the replay does not.
+
+    Each child notes its niceness (``os.nice(0)``) in a file, from the functions it runs.
+    """
+    notes = tmp_path / "nice"
+    notes.mkdir()
+    real_rows, real_render = csvout.format_csv_rows, figure.render
+
+    def note(name: str) -> None:
+        (notes / f"{name}-{os.getpid()}").write_text(str(os.nice(0)))
+
+    def rows(*args):
+        note("csv")
+        return real_rows(*args)
+
+    def render(path, **kw):
+        note("figure")
+        return real_render(path, **kw)
+    monkeypatch.setattr(csvout, "format_csv_rows", rows)
+    monkeypatch.setattr(figure, "render", render)
+    own = os.nice(0)
+    assert own < 19, "this test needs a process whose priority can still be lowered"
+    code, text = run(bag, "-o", tmp_path / "out")
+    assert code == 0, text
+    seen = {p.name.split("-")[0]: (int(p.name.split("-")[1]), int(p.read_text()))
+            for p in notes.iterdir()}
+    assert set(seen) == {"csv", "figure"}
+    for pid, niceness in seen.values():
+        assert pid != os.getpid()
+        assert niceness > own
+        assert niceness == min(own + children.HELPER_NICENESS, 19)
+    assert os.nice(0) == own
+
+
+def test_jobs_workers_keep_the_replay_priority(write_trial_bag, tmp_path, monkeypatch):
+    """--jobs workers are message loops: they draw and write in the process, at its priority."""
+    bags = tmp_path / "bags"
+    for name in ("a", "b"):
+        write_trial_bag(bags / name, "small_backward", trial_s=2.0)
+    notes = tmp_path / "nice"
+    notes.mkdir()
+    real_rows = csvout.format_csv_rows
+
+    def rows(*args):
+        (notes / str(os.getpid())).write_text(str(os.nice(0)))
+        return real_rows(*args)
+    monkeypatch.setattr(csvout, "format_csv_rows", rows)
+    code, text = run(bags, "-o", tmp_path / "out", "--jobs", "2", "--no-figure")
+    assert code == 0, text
+    written = [int(p.read_text()) for p in notes.iterdir()]
+    assert len(written) == 2 and set(written) == {os.nice(0)}
