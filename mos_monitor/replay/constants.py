@@ -16,6 +16,8 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 HEADER = "std_msgs/msg/Header"
 #: CoM samples per output chunk (and per CSV write).
 BATCH = 2048
+#: Input messages read ahead at a time, whose Odometry payloads are decoded together.
+READ_AHEAD = 1024
 #: Samples kept from before a trial's start, for its figure.
 RING = 2048
 #: Figures drawn at once in child processes (--all-figures on a long bag).

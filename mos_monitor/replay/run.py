@@ -11,7 +11,7 @@ from typing import Any, Optional, TYPE_CHECKING
 
 import numpy as np
 
-from .constants import BATCH, MAX_FIGURE_CHILDREN, RING
+from .constants import BATCH, MAX_FIGURE_CHILDREN, READ_AHEAD, RING
 from .figure_output import _Figure, FigureOutput
 from .summary import format_table, TrialResult, TrialTracker, write_csv
 from ..io import cdr
@@ -53,6 +53,25 @@ def _stream(job: Job, settings: MonitorSettings, bag, topics: dict, step_topic: 
         writers.append(summary_txt)
         summary_txt.f.write(format_table(result.trials) + "\n")
     return {"undecodable": run.undecodable, "monitor": run.monitor}
+
+
+def _blocks(messages, losses: list, size: int):
+    """Yield the messages in lists of up to ``size``, each with how many ``losses`` were known.
+
+    ``losses`` is the reader's list of lost chunks, which grows while messages are read; a block
+    ends where it grew, so that the loop can take the new losses in before the first message
+    read after them, as if it took the messages one by one.
+    """
+    block: list = []
+    known = len(losses)
+    for message in messages:
+        if len(losses) != known or len(block) == size:
+            if block:
+                yield block, known
+            block, known = [], len(losses)
+        block.append(message)
+    if block:
+        yield block, known
 
 
 @dataclass(eq=False)
@@ -201,14 +220,15 @@ class _Run:
 
     # -- triggers in damaged parts of the recording ------------------------------------------
 
-    def _losses(self, report, trigger_topic: str) -> None:
-        """Take in the chunks the reader lost since the last call.
+    def _losses(self, report, trigger_topic: str, known: Optional[int] = None) -> None:
+        """Take in the chunks the reader lost since the last call (up to the first ``known``).
 
         Each trigger they held (or may have held) becomes an event at its log time, applied
         by :meth:`_trigger_lost` before the first message at or after that time.
         """
-        new = report.losses[self.losses_seen:]
-        self.losses_seen = len(report.losses)
+        known = len(report.losses) if known is None else known
+        new = report.losses[self.losses_seen:known]
+        self.losses_seen = known
         for loss in new:
             times = loss.may_hold(trigger_topic)
             if times is None:
@@ -312,84 +332,99 @@ class _Run:
         ring_platform = self.ring_platform
         profile_override = self.job.profile
         report, trigger_topic, lost = bag.report, topics["trial_start"], self.lost_triggers
-        for topic, _msgtype, log_time, raw in bag.messages(read):
-            if len(report.losses) != self.losses_seen:
-                self._losses(report, trigger_topic)
-            while lost and lost[0][0] <= log_time:
-                _, stamp, loss = lost.pop(0)
-                self._trigger_lost(stamp, loss)
-            if copy is not None and topic in copy_set:
-                copy(topic, log_time, raw)
-            kind = kinds.get(topic)
-            if kind == COM:
-                self.samples += 1
-                try:
-                    if point_input:
-                        stamp, frame, pos = com_decode(raw)
-                        vel = None
-                    else:
-                        stamp, frame, pos, vel = com_decode(raw)
-                except cdr.CdrError:
-                    undecodable[topic] += 1
-                    continue
-                on_com(stamp, frame, pos, vel, log_time)
-                if monitor.trial is not self.seen_trial:
+        # the Odometry payloads of a block of messages are decoded together (one driver's
+        # messages share one layout); a message the batch leaves out is decoded on its own
+        com_topic = topics["com"] if kinds[topics["com"]] == COM and not point_input else None
+        platform_topic = topics["platform"] if kinds[topics["platform"]] == PLATFORM else None
+        batch_decode = cdr.decode_odometry_batch
+        for block, known in _blocks(bag.messages(read), report.losses, READ_AHEAD):
+            if known != self.losses_seen:
+                self._losses(report, trigger_topic, known)
+            com_fast = iter(batch_decode([m[3] for m in block if m[0] == com_topic])
+                            if com_topic is not None else ())
+            platform_fast = iter(batch_decode([m[3] for m in block if m[0] == platform_topic])
+                                 if platform_topic is not None else ())
+            for topic, _msgtype, log_time, raw in block:
+                while lost and lost[0][0] <= log_time:
+                    _, stamp, loss = lost.pop(0)
+                    self._trigger_lost(stamp, loss)
+                if copy is not None and topic in copy_set:
+                    copy(topic, log_time, raw)
+                kind = kinds.get(topic)
+                if kind == COM:
+                    self.samples += 1
+                    fields = next(com_fast) if topic == com_topic else None
+                    try:
+                        if fields is not None:
+                            stamp, frame, pos, vel = fields
+                        elif point_input:
+                            stamp, frame, pos = com_decode(raw)
+                            vel = None
+                        else:
+                            stamp, frame, pos, vel = com_decode(raw)
+                    except cdr.CdrError:
+                        undecodable[topic] += 1
+                        continue
+                    on_com(stamp, frame, pos, vel, log_time)
+                    if monitor.trial is not self.seen_trial:
+                        self._check_trial()
+                elif kind == PLATFORM:
+                    fields = next(platform_fast) if topic == platform_topic else None
+                    try:
+                        stamp, frame, pos, vel = fields if fields is not None else \
+                            decode_odometry(raw)
+                    except cdr.CdrError:
+                        undecodable[topic] += 1
+                        continue
+                    on_platform(stamp, frame, pos, vel, log_time)
+                    if monitor.trial is not self.seen_trial:
+                        self._check_trial()
+                    if self.platform_wanted:
+                        if self.ring_on:
+                            ring_platform.append((stamp, vel))
+                        for entry in self.open:
+                            if entry.figure is not None:
+                                entry.figure.add_platform(stamp, vel)
+                elif kind == TRIGGER:
+                    try:
+                        stamp, name = cdr.decode_header(raw)
+                    except cdr.CdrError:
+                        undecodable[topic] += 1
+                        continue
+                    self.last_trigger = (name, stamp)
+                    refused = monitor.faults["trigger_implausible"].count
+                    ok = monitor.on_trial_start(stamp, "" if profile_override else name, log_time)
                     self._check_trial()
-            elif kind == PLATFORM:
-                try:
-                    stamp, frame, pos, vel = decode_odometry(raw)
-                except cdr.CdrError:
-                    undecodable[topic] += 1
-                    continue
-                on_platform(stamp, frame, pos, vel, log_time)
-                if monitor.trial is not self.seen_trial:
-                    self._check_trial()
-                if self.platform_wanted:
-                    if self.ring_on:
-                        ring_platform.append((stamp, vel))
-                    for entry in self.open:
-                        if entry.figure is not None:
-                            entry.figure.add_platform(stamp, vel)
-            elif kind == TRIGGER:
-                try:
-                    stamp, name = cdr.decode_header(raw)
-                except cdr.CdrError:
-                    undecodable[topic] += 1
-                    continue
-                self.last_trigger = (name, stamp)
-                refused = monitor.faults["trigger_implausible"].count
-                ok = monitor.on_trial_start(stamp, "" if profile_override else name, log_time)
-                self._check_trial()
-                if not ok and monitor.faults["trigger_implausible"].count > refused:
-                    self.lines.append(f"  trigger at {stamp} ns refused: "
-                                      f"{monitor.faults['trigger_implausible'].last_detail}")
-                elif not ok and monitor.trial.suppressed:
-                    self.lines.append(
-                        f"  trigger at {stamp} ns names unknown profile {name!r}; margins "
-                        "suppressed until the next trigger (use --profile NAME to override)")
-                elif not ok:
-                    self.lines.append(
-                        f"  trigger at {stamp} ns ignored: "
-                        f"{monitor.faults['onset_undetectable'].last_detail} "
-                        "(lower onset.velocity_threshold or use onset.source trigger)")
-            elif kind == MARKERS:
-                try:
-                    stamp, frame, points = cdr.decode_polygon_stamped(raw)
-                except cdr.CdrError:
-                    undecodable[topic] += 1
-                    continue
-                monitor.on_bos_markers(stamp, frame, points)
-            elif kind == STEP:
-                try:
-                    stamp, _ = cdr.decode_header(raw)
-                except cdr.CdrError:
-                    undecodable[topic] += 1
-                    continue
-                self.steps.append(stamp)
-                if len(self.steps) > 100:     # bounded: only recent steps can fall in a new trial
-                    del self.steps[:-100]
-                if self.open:
-                    self.open[-1].tracker.observe_step(stamp)
+                    if not ok and monitor.faults["trigger_implausible"].count > refused:
+                        self.lines.append(f"  trigger at {stamp} ns refused: "
+                                          f"{monitor.faults['trigger_implausible'].last_detail}")
+                    elif not ok and monitor.trial.suppressed:
+                        self.lines.append(
+                            f"  trigger at {stamp} ns names unknown profile {name!r}; margins "
+                            "suppressed until the next trigger (use --profile NAME to override)")
+                    elif not ok:
+                        self.lines.append(
+                            f"  trigger at {stamp} ns ignored: "
+                            f"{monitor.faults['onset_undetectable'].last_detail} "
+                            "(lower onset.velocity_threshold or use onset.source trigger)")
+                elif kind == MARKERS:
+                    try:
+                        stamp, frame, points = cdr.decode_polygon_stamped(raw)
+                    except cdr.CdrError:
+                        undecodable[topic] += 1
+                        continue
+                    monitor.on_bos_markers(stamp, frame, points)
+                elif kind == STEP:
+                    try:
+                        stamp, _ = cdr.decode_header(raw)
+                    except cdr.CdrError:
+                        undecodable[topic] += 1
+                        continue
+                    self.steps.append(stamp)
+                    if len(self.steps) > 100:     # bounded: only recent steps fall in a new trial
+                        del self.steps[:-100]
+                    if self.open:
+                        self.open[-1].tracker.observe_step(stamp)
         monitor.flush()                       # nothing waiting is lost at the end of the bag
         self._losses(report, trigger_topic)
         while lost:                           # lost after the last message that was read

@@ -188,3 +188,48 @@ def test_polygon_stamped_encoding(stamp_ns, frame, points):
     back = TS.deserialize_cdr(raw, "geometry_msgs/msg/PolygonStamped")
     assert [(p.x, p.y, p.z) for p in back.polygon.points] == [
         tuple(float(np.float32(c)) for c in p) for p in points]
+
+
+def batch_equals_one_by_one(raws: list[bytes]) -> list:
+    """decode_odometry_batch of ``raws``: every item it gives is decode_odometry's, bit for bit."""
+    got = cdr.decode_odometry_batch(raws)
+    assert len(got) == len(raws)
+    for item, raw in zip(got, raws):
+        if item is None:
+            continue
+        stamp, frame, pos, vel = cdr.decode_odometry(raw)
+        assert item[:2] == (stamp, frame)
+        assert all(same(a, b) for a, b in zip(item[2] + item[3], pos + vel))
+        assert all(type(x) is float for x in item[2] + item[3])
+        assert type(item[0]) is int
+    return got
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(stamps, st.tuples(floats, floats, floats),
+                          st.tuples(floats, floats, floats), floats), min_size=2, max_size=20),
+       frames, frames)
+def test_a_batch_of_one_driver_decodes_as_one_by_one(samples, frame, child):
+    """Messages of one layout (one driver): all decoded together, as decode_odometry does."""
+    raws = [ser(odometry(s, frame, child, p, v, r), "nav_msgs/msg/Odometry")
+            for s, p, v, r in samples]
+    got = batch_equals_one_by_one(raws)
+    assert None not in got
+
+
+def test_a_batch_leaves_the_odd_messages_to_the_caller():
+    """Another length, another frame, big-endian, garbage: None, for decode_odometry to judge."""
+    def msg(sec, frame="world", little=True, child="com"):
+        return ser(odometry((sec, 7), frame, child, (0.1 * sec, 0.2, 0.3), (1.0, -2.0, 3.5),
+                            0.25), "nav_msgs/msg/Odometry", little)
+    raws = [msg(1), msg(2), msg(3, frame="lab"), msg(4, frame="wxyzw"), msg(5, little=False),
+            msg(6)[:300], b"\x00\x01\x00\x00garbage", msg(8, child="cox"), msg(9)]
+    got = batch_equals_one_by_one(raws)
+    # the same length and strings as the first: decoded; any other: left for one by one
+    assert [item is not None for item in got] == [True, True, False, False, False, False, False,
+                                                  False, True]
+    assert got[8] == (9 * 10**9 + 7, "world", (0.9, 0.2, 0.3), (1.0, -2.0, 3.5))
+    # a first message that is not little-endian: nothing decoded together
+    assert cdr.decode_odometry_batch([msg(1, little=False), msg(2)]) == [None, None]
+    assert cdr.decode_odometry_batch([msg(1)]) == [None]
+    assert cdr.decode_odometry_batch([]) == []
