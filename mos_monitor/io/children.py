@@ -57,25 +57,6 @@ def child_signals() -> None:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
-#: How much lower than the replay's own the CSV and figure children's CPU priority is (``nice``)
-HELPER_NICENESS = 10
-
-
-def helper_priority() -> None:
-    """Lower a forked helper's CPU priority (the CSV writer's, a figure's).
-
-    The replay's message loop is the one process the whole run waits for; its helpers only have
-    to keep up. With three busy processes on two cores, the scheduler would otherwise take
-    turns with the loop (docs/performance.md). Not for ``--jobs`` workers: each of those is a
-    message loop.
-    """
-    if hasattr(os, "nice"):
-        try:
-            os.nice(HELPER_NICENESS)
-        except OSError:           # not allowed here: run at the same priority, as before
-            pass
-
-
 def failure(exc: BaseException) -> tuple:
     """Return a child's failure as plain data: a write error (disk full, permissions) or a bug.
 

@@ -8,9 +8,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .atomic import AtomicFile
-from .children import (
-    child_outcome, child_signals, failure, helper_priority, kill_child, start_child,
-)
+from .children import child_outcome, child_signals, failure, kill_child, start_child
 from .outbag import OutputBag
 from ..pipeline.outputs import Layout
 
@@ -42,7 +40,6 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
     bag, as the fork copied it; :meth:`OutputBag.write_at`).
     """
     child_signals()
-    helper_priority()
     # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
     # sees end-of-file (and the child ends) if the parent dies without saying goodbye
     parent_end.close()
