@@ -4,9 +4,10 @@ Run:  ./mos python bench/bench_core.py  [--samples N] [--repeats R]
 
 What is measured (and what one "sample" is):
 
-* Per-sample path, ``MarginEvaluator.evaluate``: one call = one CoM sample evaluated for all
-  three models (hof, nsh, sh) on both axes (sagittal and frontal). Reported in µs per call.
-  This is what the live node and the replay do for every CoM sample. Target: <= 20 µs.
+* Per-sample path, ``MarginEvaluator.evaluate_flat``: one call = one CoM sample evaluated for
+  all three models (hof, nsh, sh) on both axes (sagittal and frontal). Reported in µs per call.
+  This is what the live node and the replay do for every CoM sample. Target: <= 20 µs. Beside
+  it, ``MarginEvaluator.evaluate`` (the same numbers as named tuples, for analysis code).
 * Vectorized path, ``axis_margins``: for ~1e6 time points, ``axis_margins`` is called once per
   (model, axis) pair, i.e. 3 models x 2 axes = 6 calls over the same 1e6 points. One "sample" is
   one time point evaluated for all 3 models and both axes (6 axis-margin results), so
@@ -56,15 +57,16 @@ def build():
     return subject, bounds, profile, (1.0, 3.2)
 
 
-def bench_per_sample(n: int, repeats: int) -> tuple[float, dict[str, float]]:
-    """Best-of-``repeats`` µs per ``MarginEvaluator.evaluate`` call over ``n`` samples."""
+def bench_per_sample(n: int, repeats: int, method: str = "evaluate_flat"
+                     ) -> tuple[float, dict[str, float]]:
+    """Best-of-``repeats`` µs per call of the evaluator's ``method`` over ``n`` samples."""
     subject, bounds, profile, (t_lo, t_hi) = build()
     evaluator = MarginEvaluator(subject, bounds, profile)
     rng = np.random.default_rng(1)
     ts = rng.uniform(t_lo, t_hi, n).tolist()
     xs = rng.uniform(-0.05, 0.15, (n, 2)).tolist()
     vs = rng.uniform(-0.5, 0.5, (n, 2)).tolist()
-    evaluate = evaluator.evaluate
+    evaluate = getattr(evaluator, method)
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
@@ -113,11 +115,13 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"numpy {np.__version__}, python {sys.version.split()[0]}")
     us, share = bench_per_sample(args.scalar_samples, args.repeats)
-    print(f"per-sample MarginEvaluator.evaluate (3 models x 2 axes, 2 pulses/axis): "
+    print(f"per-sample MarginEvaluator.evaluate_flat (3 models x 2 axes, 2 pulses/axis): "
           f"{us:.2f} us/sample over {args.scalar_samples} samples "
           f"(before {share['before']:.0%}, inside {share['inside']:.0%}, "
           f"after {share['after']:.0%}); target <= {PER_SAMPLE_TARGET_US:.0f} us: "
           f"{'PASS' if us <= PER_SAMPLE_TARGET_US else 'FAIL'}")
+    named, _ = bench_per_sample(args.scalar_samples, args.repeats, "evaluate")
+    print(f"  the same as named tuples (MarginEvaluator.evaluate): {named:.2f} us/sample")
     seconds, rate = bench_vectorized(args.samples, args.repeats)
     print(f"vectorized axis_margins (3 models x 2 axes per sample, {args.samples} samples): "
           f"{seconds * 1e3:.1f} ms, {rate / 1e6:.2f} M samples/s "
