@@ -250,7 +250,7 @@ class MarginEvaluator:
                 per_axis.append((None if compiled.is_zero else compiled.delta_at, compiled.end,
                                  self.bounds[a].upper, self.bounds[a].lower))
             plan.append((c.omega, tuple(per_axis)))
-        self._flat_plan = tuple(plan)
+        self._plan = tuple(plan)
         #: the order of :meth:`evaluate_flat`'s list
         self.vector = MarginVector(len(axes))
 
@@ -291,7 +291,7 @@ class MarginEvaluator:
         # Plain floats into one list: this runs for every CoM sample in the node and the replay
         out: list[float] = []
         extend, append = out.extend, out.append
-        for omega, plan in self._flat_plan:
+        for omega, plan in self._plan:
             lowest = math.inf
             for (delta_at, end, upper, lower), x, v in zip(plan, positions, velocities):
                 delta = (0.0 if delta_at is None or t_trial is None or t_trial >= end
