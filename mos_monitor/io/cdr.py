@@ -144,9 +144,11 @@ def decode_header(raw: bytes) -> tuple[int, str]:
 def _odometry_fields(raw: bytes) -> tuple[int, str, int]:
     """Return (stamp_ns, frame_id, offset of pose.pose.position) of a little-endian Odometry.
 
-    Raises ValueError, struct.error, IndexError or UnicodeDecodeError if the bytes do not
-    parse as one.
+    Raises ValueError, struct.error, IndexError or UnicodeDecodeError if the bytes are not
+    little-endian CDR or do not parse as an Odometry.
     """
+    if not (raw[0] == 0 and raw[1] == 1):
+        raise ValueError("not little-endian CDR")
     sec, nanosec, n = _HEAD_UNPACK(raw, 4)
     end = 15 + n                                 # index of frame_id's NUL
     frame = _FRAMES.get(raw[16:end])
@@ -171,9 +173,8 @@ def decode_odometry(raw: bytes, fallback: Callable[[bytes], tuple] | None = None
     tuple; the live node passes rclpy's deserializer) or, without one, to rosbags'.
     """
     try:
-        if raw[0] == 0 and raw[1] == 1:
-            stamp, frame, pos = _odometry_fields(raw)
-            return stamp, frame, _3D_UNPACK(raw, pos), _3D_UNPACK(raw, pos + _ODOM_TWIST_OFFSET)
+        stamp, frame, pos = _odometry_fields(raw)
+        return stamp, frame, _3D_UNPACK(raw, pos), _3D_UNPACK(raw, pos + _ODOM_TWIST_OFFSET)
     except (struct.error, ValueError, IndexError, UnicodeDecodeError):
         pass
     if fallback is not None:
@@ -198,8 +199,6 @@ def decode_odometry_batch(raws: Sequence[bytes]) -> list:
         return [None] * count
     first = raws[0]
     try:
-        if not (first[0] == 0 and first[1] == 1):
-            return [None] * count
         _, frame, pos = _odometry_fields(first)
     except (struct.error, ValueError, IndexError, UnicodeDecodeError):
         return [None] * count

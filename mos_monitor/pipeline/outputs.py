@@ -89,7 +89,7 @@ class Layout:
 
     def primary_field(self, axis: int, name: str) -> int:
         """Index of the primary model's ``xcom``, ``bos_upper`` or ``bos_lower``."""
-        return self.margins.field(self.primary, axis, name)
+        return self.detail_field(self.primary, axis, name)
 
     def detail_field(self, model: int, axis: int, name: str) -> int:
         return self.margins.field(model, axis, name)
