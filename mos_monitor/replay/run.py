@@ -333,17 +333,16 @@ class _Run:
         profile_override = self.job.profile
         report, trigger_topic, lost = bag.report, topics["trial_start"], self.lost_triggers
         # the Odometry payloads of a block of messages are decoded together (one driver's
-        # messages share one layout); a message the batch leaves out is decoded on its own
+        # messages share one layout); a message the batch leaves out is decoded on its own (and
+        # no message is batched for a role that is off: its topic is None)
         com_topic = topics["com"] if kinds[topics["com"]] == COM and not point_input else None
         platform_topic = topics["platform"] if kinds[topics["platform"]] == PLATFORM else None
         batch_decode = cdr.decode_odometry_batch
         for block, known in _blocks(bag.messages(read), report.losses, READ_AHEAD):
             if known != self.losses_seen:
                 self._losses(report, trigger_topic, known)
-            com_fast = iter(batch_decode([m[3] for m in block if m[0] == com_topic])
-                            if com_topic is not None else ())
-            platform_fast = iter(batch_decode([m[3] for m in block if m[0] == platform_topic])
-                                 if platform_topic is not None else ())
+            com_fast = iter(batch_decode([m[3] for m in block if m[0] == com_topic]))
+            platform_fast = iter(batch_decode([m[3] for m in block if m[0] == platform_topic]))
             for topic, _msgtype, log_time, raw in block:
                 while lost and lost[0][0] <= log_time:
                     _, stamp, loss = lost.pop(0)
