@@ -9,6 +9,7 @@ import traceback
 from typing import Optional
 
 from .atomic import OutputError
+from .memory import keep_freed_memory
 
 
 #
@@ -23,7 +24,7 @@ STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 def start_child(process) -> None:
     """Start a forked child with SIGINT and SIGTERM blocked.
 
-    So neither reaches the child before it has set its own handlers (:func:`child_signals`); the
+    So neither reaches the child before it has set its own handlers (:func:`child_setup`); the
     parent gets any that came meanwhile as soon as the child has started.
     """
     if not hasattr(signal, "pthread_sigmask"):
@@ -46,11 +47,14 @@ def kill_child(process, conn) -> None:
     conn.close()
 
 
-def child_signals() -> None:
-    """Set a forked child's signals: ignore Ctrl-C, die quietly on SIGTERM.
+def child_setup() -> None:
+    """Set up a forked child: ignore Ctrl-C, die quietly on SIGTERM; keep the memory it frees.
 
-    The first thing in a forked child; not the parent's handler, which it inherited.
+    The first thing in a forked child: its own signal handlers, not the parent's, which it
+    inherited; and :func:`~mos_monitor.io.memory.keep_freed_memory`, as the replay's command
+    does, since a child made by a caller of :func:`~mos_monitor.replay.run` may not have it.
     """
+    keep_freed_memory()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if hasattr(signal, "pthread_sigmask"):
@@ -108,7 +112,7 @@ class StopSignals:
     discarded on the way out; the next one is ignored, so that this cleanup (kill the children,
     remove the temporaries: bounded) is not cut short and leaves nothing behind; a third ends the
     process at once (temporaries may then remain). Children set their own handlers
-    (:func:`child_signals`, :func:`_worker_init`).
+    (:func:`child_setup`, :func:`_worker_init`).
     """
 
     def __init__(self) -> None:

@@ -8,7 +8,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .atomic import AtomicFile
-from .children import child_outcome, child_signals, failure, kill_child, start_child
+from .children import child_outcome, child_setup, failure, kill_child, start_child
 from .outbag import OutputBag
 from ..pipeline.outputs import Layout
 
@@ -39,7 +39,7 @@ def _csv_child(conn, parent_end, path: str, header: str, fmt: str, fmt_no_trial:
     (:meth:`OutputBag.reserve`): this process writes it too, into ``bag``'s file (the parent's
     bag, as the fork copied it; :meth:`OutputBag.write_at`).
     """
-    child_signals()
+    child_setup()
     # the forked child holds a copy of the parent's end of the pipe: close it, so that recv()
     # sees end-of-file (and the child ends) if the parent dies without saying goodbye
     parent_end.close()

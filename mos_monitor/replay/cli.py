@@ -18,7 +18,8 @@ from .summary import format_table, write_csv
 from ..io.atomic import AtomicFile, OutputError, OutputLock
 from ..io.bagfiles import file_stem
 from ..io.bagread import BagError, discover_bags
-from ..io.children import child_signals, STOP, STOP_SIGNALS, stopped
+from ..io.children import child_setup, STOP, STOP_SIGNALS, stopped
+from ..io.memory import keep_freed_memory
 from ..model import ConfigurationError
 from ..pipeline.outputs import Layout, output_messages
 from ..pipeline.settings import build_settings, MonitorSettings, package_config_dir
@@ -281,7 +282,7 @@ def _worker_init() -> None:
     SIGTERM (the pool ending them) kills them quietly, and the parent removes what they left
     (:func:`_remove_temporaries`).
     """
-    child_signals()
+    child_setup()
 
 
 def _remove_temporaries(out_dir: Path, stems: Sequence[str]) -> None:
@@ -300,6 +301,7 @@ def _remove_temporaries(out_dir: Path, stems: Sequence[str]) -> None:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console entry point ``replay``."""
     args = list(sys.argv[1:] if argv is None else argv)
+    keep_freed_memory()                 # this process is the command's own
     previous = STOP.install(PROG, EXIT_INTERRUPTED)
     try:
         return run(args)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .summary import TrialResult, TrialTracker
 from ..io.atomic import AtomicFile, OutputError
-from ..io.children import child_outcome, child_signals, failure, kill_child, start_child
+from ..io.children import child_outcome, child_setup, failure, kill_child, start_child
 from ..model import MODELS
 from ..pipeline.outputs import Layout
 from ..pipeline.settings import MonitorSettings
@@ -62,7 +62,7 @@ class _Figure:
 
 def _figure_child(conn, fig: "_Figure", path: Path, res: TrialResult, stem: str) -> None:
     """Run a figure process: draw one figure into ``path``, say 'ok' or the error."""
-    child_signals()
+    child_setup()
     try:
         fig.render(path, res, stem)
         status = ("ok",)
