@@ -12,10 +12,11 @@ so that ξ+ + ξ− = μmax − μmin for every model. A step is predicted when 
 Two paths, same numbers (tested to 1e-12 m):
 
 * :func:`axis_margins` — numpy arrays of samples (analysis, tests, plots);
-* :class:`MarginEvaluator` — one sample at a time in plain floats, all models and axes at once;
-  the live node and the bag replay both call it for every CoM sample
-  (:meth:`~MarginEvaluator.evaluate_flat`: one flat list, in :class:`MarginVector` order, which
-  the outputs' vector starts with; :meth:`~MarginEvaluator.evaluate`: the same as named tuples).
+* :class:`MarginEvaluator` — all models and axes at once, per sample; the live node (one sample
+  at a time) and the bag replay (blocks of samples) both call
+  :meth:`~MarginEvaluator.evaluate_many`: one row per sample, in :class:`MarginVector`
+  order, which the outputs' vector starts with (:meth:`~MarginEvaluator.evaluate_flat` for one
+  sample; :meth:`~MarginEvaluator.evaluate`: the same as named tuples).
 """
 
 from __future__ import annotations
@@ -195,11 +196,17 @@ class MarginVector:
         return tuple(out)
 
 
+#: blocks of at least this many samples are evaluated with numpy
+#: (:meth:`MarginEvaluator.evaluate_many`); below, numpy's cost per call is more than the plain
+#: floats' per sample
+NUMPY_BLOCK = 16
+
+
 class MarginEvaluator:
     """Every model's margins for one CoM sample, in plain floats.
 
     Build one per (subject, bounds, profile); :meth:`with_profile` makes the one for the next
-    trial. Both the live node and the replay call :meth:`evaluate` for every CoM sample.
+    trial. The live node and the replay call :meth:`evaluate_many` for every CoM sample.
 
     Parameters
     ----------
@@ -265,6 +272,76 @@ class MarginEvaluator:
         """
         return MarginEvaluator(self.subject, bounds, self.profile, self.axes)
 
+    def evaluate_many(
+        self,
+        t_trials: Sequence[Optional[float]],
+        positions: Sequence[Sequence[float]],
+        velocities: Sequence[Sequence[float]],
+    ) -> np.ndarray:
+        """Margins of every model for a block of samples: one row per sample, m.
+
+        Each row (float64) is in :class:`MarginVector` order. The live node calls this with one
+        sample at a time, the replay with a block of them. A block of fewer than
+        :data:`NUMPY_BLOCK` samples is computed sample by sample in plain floats, a larger one
+        with numpy, with the same operations in the same order: IEEE arithmetic, so the same
+        numbers bit for bit (tested), and Δ is the per-sample
+        :meth:`~mos_monitor.model.perturbation.CompiledSchedule.delta_at` in both. So a
+        sample's numbers do not depend on the block it is in.
+
+        Parameters
+        ----------
+        t_trials
+            Per sample, the time since the trial start, s; ``None`` when no trial is running
+            (then Δ = 0 and the BoS is static for every model).
+        positions
+            Per sample, the CoM position relative to the platform on each enabled axis, m.
+        velocities
+            Per sample, the CoM velocity relative to the platform on each enabled axis, m/s.
+
+        """
+        n, n_axes = len(t_trials), len(self.axes)
+        if n < NUMPY_BLOCK:
+            rows = [self._evaluate_one(t, p, v)
+                    for t, p, v in zip(t_trials, positions, velocities)]
+            return np.array(rows, dtype=float).reshape(n, self.vector.size)
+        try:
+            x = np.array(positions, dtype=float)
+            v = np.array(velocities, dtype=float)
+        except ValueError:              # ragged: some sample has another number of axes
+            x = v = np.empty(0)
+        if x.shape != (n, n_axes) or v.shape != (n, n_axes):
+            raise ValueError(
+                f"expected one position and one velocity per enabled axis {self.axes} for each "
+                f"of the {n} samples, got {[len(p) for p in positions]} positions and "
+                f"{[len(w) for w in velocities]} velocities")
+        # trial time, NaN outside a trial (NaN < end is False: no Δ there)
+        t = np.array([math.nan if s is None else s for s in t_trials], dtype=float)
+        out = np.empty((n, self.vector.size))
+        width = len(AxisMargin._fields)
+        block = self.vector.block
+        delta = np.empty(n)
+        for k, (omega, plan) in enumerate(self._plan):
+            base = k * block
+            lowest = np.full(n, math.inf)
+            for a, (delta_at, end, upper, lower) in enumerate(plan):
+                col = base + width * a
+                gamma, hi, lo, plus, minus = (out[:, col + j] for j in range(width))
+                np.divide(v[:, a], omega, out=gamma)
+                np.add(x[:, a], gamma, out=gamma)                # γ = x + v/Ω
+                delta.fill(0.0)
+                if delta_at is not None:
+                    for i in np.flatnonzero(t < end).tolist():  # inside the schedule
+                        delta[i] = delta_at(t_trials[i])
+                np.add(upper, delta, out=hi)                     # μ'+ = μmax + Δ
+                np.add(lower, delta, out=lo)                     # μ'− = μmin + Δ
+                np.subtract(hi, gamma, out=plus)                 # ξ+ = μ'+ − γ
+                np.subtract(gamma, lo, out=minus)                # ξ− = γ − μ'−
+                # ξmin as a running "smaller than" (never NaN here: the inputs are finite)
+                np.copyto(lowest, plus, where=plus < lowest)
+                np.copyto(lowest, minus, where=minus < lowest)
+            out[:, base + block - 1] = lowest
+        return out
+
     def evaluate_flat(
         self,
         t_trial: Optional[float],
@@ -273,22 +350,21 @@ class MarginEvaluator:
     ) -> list[float]:
         """Margins of every model for one sample, as a flat list in :class:`MarginVector` order.
 
-        Parameters
-        ----------
-        t_trial
-            Time since the trial start, s; ``None`` when no trial is running (then
-            Δ = 0 and the BoS is static for every model).
-        positions
-            CoM position relative to the platform on each enabled axis, m.
-        velocities
-            CoM velocity relative to the platform on each enabled axis, m/s.
-
+        One sample of :meth:`evaluate_many` (the same numbers; see its parameters).
         """
+        return self._evaluate_one(t_trial, positions, velocities)
+
+    def _evaluate_one(
+        self,
+        t_trial: Optional[float],
+        positions: Sequence[float],
+        velocities: Sequence[float],
+    ) -> list[float]:
+        """One sample in plain floats: :meth:`evaluate_many`'s operations, in its order."""
         if len(positions) != len(self.axes) or len(velocities) != len(self.axes):
             raise ValueError(
                 f"expected one position and one velocity per enabled axis {self.axes}, got "
                 f"{len(positions)} and {len(velocities)}")
-        # Plain floats into one list: this runs for every CoM sample in the node and the replay
         out: list[float] = []
         extend, append = out.extend, out.append
         for omega, plan in self._plan:
@@ -317,7 +393,7 @@ class MarginEvaluator:
     ) -> tuple[ModelMargins, ...]:
         """Margins of every model in :data:`MODELS` order for one sample, as named tuples.
 
-        The same numbers as :meth:`evaluate_flat` (it is computed by it); the parameters are
-        the same.
+        The same numbers as :meth:`evaluate_many` (they are computed by it); the parameters
+        are those of :meth:`evaluate_flat`.
         """
         return self.vector.unflatten(self.evaluate_flat(t_trial, positions, velocities))

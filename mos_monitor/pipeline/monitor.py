@@ -10,7 +10,7 @@ from .faults import Fault, FAULTS
 from .pairing import EXTRAPOLATED, PlatformTrack
 from .settings import MonitorSettings
 from .stamps import StampGuard, Verdict
-from .trial import LostTriggerCheck, MonitorSample, OnsetWatch, TrialState
+from .trial import LostTriggerCheck, MonitorSample, OnsetWatch, SampleBlock, TrialState
 from .triggers import TrialControl
 from .velocity import VelocityEstimator
 from ..model import Bounds, MarginEvaluator, MODELS
@@ -62,14 +62,33 @@ class Monitor(TrialControl):
         Validated configuration (:func:`~mos_monitor.pipeline.settings.build_settings`).
     emit
         Called with every computed :class:`MonitorSample`, in CoM stamp order, from
-        within whichever input call completed it.
+        within whichever input call completed it (with ``block`` > 1: completed its block).
+    block
+        How many computed samples are evaluated together
+        (:meth:`~mos_monitor.model.margins.MarginEvaluator.evaluate_many`). The node: 1, each
+        sample is emitted as soon as it is computed. The replay: a block of them, emitted
+        together when the block is full or at :meth:`settle` or :meth:`flush`; the numbers
+        are the same.
+    emit_block
+        Instead of ``emit``: called with each block of computed samples as one
+        :class:`~mos_monitor.pipeline.trial.SampleBlock` (the replay).
 
     """
 
     def __init__(self, settings: MonitorSettings,
-                 emit: Callable[[MonitorSample], object]) -> None:
+                 emit: Optional[Callable[[MonitorSample], object]] = None, block: int = 1,
+                 emit_block: Optional[Callable[[SampleBlock], object]] = None) -> None:
+        if block < 1:
+            raise ValueError(f"block must be at least 1, got {block}")
+        if (emit is None) == (emit_block is None):
+            raise ValueError("give either emit or emit_block")
         self.settings = settings
         self.emit = emit
+        self.emit_block = emit_block
+        self._block = block
+        #: computed samples not yet evaluated (see settle): (stamp, trial time, relative
+        #: position, relative velocity, trial, evaluator)
+        self._pending: list[tuple] = []
         self.faults: dict[str, Fault] = {name: Fault() for name in FAULTS}
         self.received = {"com": 0, "platform": 0, "trial_start": 0, "bos_markers": 0}
         self.published = 0
@@ -129,10 +148,12 @@ class Monitor(TrialControl):
 
     def set_primary(self, model: str) -> None:
         """Change the primary model (takes effect with the next sample)."""
+        self.settle()
         self._primary = MODELS.index(model)
 
     def set_debounce(self, samples: int) -> None:
         """Change the debounce length; the flags keep their state."""
+        self.settle()
         self._debounce_n = int(samples)
         trials = {id(self.trial): self.trial}
         trials.update((id(w[2][3]), w[2][3]) for w in self._waiting)
@@ -390,13 +411,15 @@ class Monitor(TrialControl):
             self._release(recv_ns)
 
     def flush(self) -> None:
-        """Compute every waiting sample now, with what the platform stream has given.
+        """Compute and emit every waiting sample now, with what the platform stream has given.
 
-        At the end of a bag, when the node stops, on a reset.
+        At the end of a bag, when the node stops, on a reset. Every pending sample of a block
+        is emitted too.
         """
         waiting = self._waiting
         while waiting:
             self._compute(*waiting.popleft()[2])
+        self.settle()
 
     @property
     def waiting(self) -> int:
@@ -439,21 +462,66 @@ class Monitor(TrialControl):
             trial.rejected += 1
             return
         start = trial.start_ns
-        t_trial = None if start is None else (stamp_ns - start) * 1e-9
-        values = evaluator.evaluate_flat(t_trial, rel_pos, rel_vel)
-        # per model: the debounced step flag, and (in a trial) the trial's lowest margin
-        step = []
-        minimum, debounce = trial.minimum, trial.debounce
-        for k, i in enumerate(self._min_index):
-            lowest = values[i]
-            step.append(debounce[k].update(lowest < 0.0))
-            if start is not None and lowest < minimum[k][0]:
-                minimum[k] = (lowest, stamp_ns)
-        step = tuple(step)
-        if start is not None:
-            trial.samples += 1
-            if trial.first_step_ns is None and step[self._primary]:
-                trial.first_step_ns = stamp_ns
-        self.published += 1
-        self.emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, values, step,
-                                self._primary, trial))
+        self._pending.append((stamp_ns, None if start is None else (stamp_ns - start) * 1e-9,
+                              rel_pos, rel_vel, trial, evaluator))
+        if len(self._pending) >= self._block:
+            self.settle()
+
+    def settle(self) -> None:
+        """Evaluate and emit, in order, the computed samples of the block not yet full.
+
+        What a caller does when it must see every computed sample emitted (the replay, at the
+        end of each read-ahead block of messages); :meth:`flush` does it too. Consecutive
+        samples with the same evaluator (the same trial and bounds) are evaluated together
+        (:meth:`MarginEvaluator.evaluate_many`); then, one by one, each model's debounced step
+        flag and, in a trial, the trial's lowest margin.
+        """
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        begin, n = 0, len(pending)
+        primary = self._primary
+        while begin < n:
+            evaluator = pending[begin][5]
+            end = begin + 1
+            while end < n and pending[end][5] is evaluator:
+                end += 1
+            run = pending[begin:end]
+            values = evaluator.evaluate_many([p[1] for p in run], [p[2] for p in run],
+                                             [p[3] for p in run])
+            steps = self._steps(run, values[:, self._min_index].tolist())
+            self.published += len(run)
+            if self.emit_block is not None:
+                self.emit_block(SampleBlock(
+                    [p[0] for p in run], [p[1] for p in run], [p[2] for p in run],
+                    [p[3] for p in run], values, steps, primary, [p[4] for p in run]))
+            else:
+                emit = self.emit
+                for (stamp_ns, t_trial, rel_pos, rel_vel, trial, _), row, step in zip(
+                        run, values.tolist(), steps):
+                    emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, row, step, primary,
+                                       trial))
+            begin = end
+
+    def _steps(self, run: list[tuple], lowest: list[list[float]]) -> list[tuple[bool, ...]]:
+        """Return each pending sample's debounced step flags; keep each trial's lowest margin.
+
+        ``lowest``: per sample, each model's ξmin.
+        """
+        steps = []
+        primary = self._primary
+        for (stamp_ns, t_trial, _, _, trial, _), lows in zip(run, lowest):
+            minimum, debounce = trial.minimum, trial.debounce
+            step = []
+            for k, low in enumerate(lows):
+                step.append(debounce[k].update(low < 0.0))
+                if t_trial is not None and low < minimum[k][0]:
+                    minimum[k] = (low, stamp_ns)
+            step = tuple(step)
+            if t_trial is not None:
+                trial.samples += 1
+                if trial.first_step_ns is None and step[primary]:
+                    trial.first_step_ns = stamp_ns
+            steps.append(step)
+        return steps

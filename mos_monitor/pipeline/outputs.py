@@ -16,8 +16,11 @@ from dataclasses import dataclass
 import struct
 from typing import Any, Callable, Sequence
 
+import numpy as np
+
 from .monitor import AXIS_DIRECTIONS, MonitorSample
 from .settings import MonitorSettings
+from .trial import SampleBlock
 from ..io import cdr
 from ..model import MarginVector, MODELS
 
@@ -101,6 +104,21 @@ class Layout:
     def build(self, sample: MonitorSample) -> list:
         """Return the vector of one :class:`~mos_monitor.pipeline.monitor.MonitorSample`."""
         return [*sample.values, *sample.step, *sample.position, *sample.velocity]
+
+    def build_block(self, block: SampleBlock) -> np.ndarray:
+        """Return the vectors of a :class:`~mos_monitor.pipeline.trial.SampleBlock`, one row each.
+
+        Little-endian float64 (flags 0/1): each row holds the numbers of :meth:`build`, and its
+        bytes are those of :attr:`packing`.
+        """
+        n, na, models = len(block), self.na, len(MODELS)
+        out = np.empty((n, self.size), dtype="<f8")
+        step, position, velocity = self.step(0), self.position(0), self.velocity(0)
+        out[:, :step] = block.values
+        out[:, step:step + models] = block.steps
+        out[:, position:position + na] = block.positions
+        out[:, velocity:velocity + na] = block.velocities
+        return out
 
     # -- CSV ------------------------------------------------------------------------------------
 

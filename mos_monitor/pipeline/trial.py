@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Optional
+from typing import Iterator, Optional
+
+import numpy as np
 
 from ..model import MarginVector, ModelMargins, MODELS
 from ..model.perturbation import PerturbationProfile
@@ -101,6 +103,34 @@ class MonitorSample:
     def step_predicted(self) -> bool:
         """Return the primary model's debounced flag."""
         return self.step[self.primary]
+
+
+@dataclass(slots=True)
+class SampleBlock:
+    """Computed CoM samples evaluated together, in stamp order: what the replay is given.
+
+    The fields of :class:`MonitorSample`, one list entry per sample (``values`` one row per
+    sample); :meth:`samples` gives them as :class:`MonitorSample`.
+    """
+
+    stamps: list[int]
+    t_trials: list[Optional[float]]
+    positions: list[tuple[float, ...]]
+    velocities: list[tuple[float, ...]]
+    #: every model's margins, one row per sample, in MarginVector order (float64, m)
+    values: np.ndarray
+    steps: list[tuple[bool, ...]]
+    primary: int
+    trials: list[TrialState]
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def samples(self) -> Iterator[MonitorSample]:
+        """Return the samples one by one."""
+        return map(MonitorSample, self.stamps, self.t_trials, self.positions, self.velocities,
+                   self.values.tolist(), self.steps, [self.primary] * len(self.stamps),
+                   self.trials)
 
 
 @dataclass

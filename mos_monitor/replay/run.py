@@ -23,6 +23,7 @@ from ..model import MODELS
 from ..pipeline.monitor import Monitor
 from ..pipeline.outputs import Layout
 from ..pipeline.settings import MonitorSettings
+from ..pipeline.trial import SampleBlock
 
 if TYPE_CHECKING:
     from .bag import BagResult, Job
@@ -87,11 +88,12 @@ class _OpenTrial:
 class _Run:
     """One bag through one :class:`Monitor`: the message loop and what it keeps meanwhile.
 
-    The Monitor emits each computed CoM sample (:meth:`_on_sample`), possibly a little after
-    the sample's own message (it waits for its platform partner), always in stamp order and
-    tagged with the trial it belongs to. A trial is registered when the Monitor begins it
-    (:meth:`_check_trial`) and finished when a sample of a later trial is emitted, or at the
-    end of the bag: so a trial whose samples were all rejected still has its summary row.
+    The Monitor emits the computed CoM samples in blocks (:meth:`_on_block`): a sample a little
+    after its own message (it waits for its platform partner, and for the end of its block of
+    messages), always in stamp order and tagged with the trial it belongs to. A trial is
+    registered when the Monitor begins it (:meth:`_check_trial`) and finished when a sample of a
+    later trial is emitted, or at the end of the bag: so a trial whose samples were all rejected
+    still has its summary row.
     """
 
     COM, PLATFORM, TRIGGER, MARKERS, STEP = 1, 2, 3, 4, 5
@@ -101,18 +103,22 @@ class _Run:
         self.job, self.settings, self.out, self.csv, self.writers = (
             job, settings, out, csv, writers)
         self.layout = layout = Layout.of(settings, job.csv_detail)
-        self.monitor = Monitor(settings, self._on_sample)
+        # samples evaluated a read-ahead block at a time (settled at the end of each block)
+        self.monitor = Monitor(settings, block=READ_AHEAD, emit_block=self._on_block)
         self.primary = MODELS[settings.primary]
-        self.min_index = [layout.minimum(k) for k in range(len(MODELS))]
-        self.step_index = [layout.step(k) for k in range(len(MODELS))]
-        self.build = layout.build
-        self.pack = layout.packing.pack
+        n = len(MODELS)
+        #: what a trial's summary reads of each sample, in this order: each model's ξmin,
+        #: then its step flag (the columns of the vector; the tracker's indices into this row)
+        self.tracked = [layout.minimum(k) for k in range(n)] + [layout.step(k) for k in range(n)]
+        self.min_index, self.step_index = list(range(n)), list(range(n, 2 * n))
         self.figure_on = job.figure
         self.out_dir = Path(job.out_dir)
+        # the samples not yet sent to the CSV and the output bag (in BATCH-sized batches)
         self.b_stamps: list[int] = []
         self.b_times: list[float] = []
         self.b_trials: list[int] = []
-        self.b_packed: list[bytes] = []
+        self.b_vectors: list[np.ndarray] = []
+        self.b_count = 0
         # the recent samples, from which a trial's figure collector starts (it is made at the
         # trial's first sample, and its window begins before the trigger): (stamp, packed
         # vector) and (stamp, platform velocity); kept only while a figure may still be wanted
@@ -271,46 +277,46 @@ class _Run:
 
     # -- samples --------------------------------------------------------------------------------
 
-    def _on_sample(self, sample) -> None:
-        """One computed CoM sample (the Monitor's ``emit``)."""
-        trial = sample.trial
+    def _on_block(self, block: SampleBlock) -> None:
+        """Take a block of computed CoM samples, in stamp order (the Monitor's ``emit_block``)."""
+        vectors = self.layout.build_block(block)
         open_ = self.open
-        while open_ and open_[0].trial.number < trial.number:
-            self._finish(open_.pop(0))      # no more samples of an earlier trial will come
-        entry = open_[0] if open_ and open_[0].trial is trial else None
-        self.computed += 1
-        vec = self.build(sample)
-        t = sample.t_trial
-        stamp = sample.stamp_ns
-        self.b_stamps.append(stamp)
-        self.b_times.append(math.nan if t is None else t)
-        self.b_trials.append(entry.tracker.index if entry is not None else 0)
-        packed = self.pack(*vec)
-        self.b_packed.append(packed)
-        if len(self.b_packed) >= BATCH:
-            self.flush_batch()
-        if entry is not None and t is not None:
-            entry.tracker.add(t, vec)
-            if entry.wants_figure:
-                fig = self._figure_of(entry)
-                if fig.window[0] <= t <= fig.window[1]:
-                    fig.add_com(t, vec)
-        if self.ring_on:
-            self.ring_com.append((stamp, packed))     # one bytes object, not ~40 floats
+        trials = []
+        for i, (stamp, t, trial, row) in enumerate(zip(
+                block.stamps, block.t_trials, block.trials, vectors[:, self.tracked].tolist())):
+            while open_ and open_[0].trial.number < trial.number:
+                self._finish(open_.pop(0))      # no more samples of an earlier trial will come
+            entry = open_[0] if open_ and open_[0].trial is trial else None
+            trials.append(entry.tracker.index if entry is not None else 0)
+            if entry is not None and t is not None:
+                entry.tracker.add(t, row)
+                if entry.wants_figure:
+                    fig = self._figure_of(entry)
+                    if fig.window[0] <= t <= fig.window[1]:
+                        fig.add_com(t, vectors[i].tolist())
+            if self.ring_on:
+                self.ring_com.append((stamp, vectors[i].tobytes()))  # not ~40 floats
+        self.computed += len(block)
+        self.b_stamps.extend(block.stamps)
+        self.b_times.extend([math.nan if t is None else t for t in block.t_trials])
+        self.b_trials.extend(trials)
+        self.b_vectors.append(vectors)
+        self.b_count += len(block)
+        while self.b_count >= BATCH:
+            self.flush_batch(BATCH)
 
-    def flush_batch(self) -> None:
-        if not self.b_packed:
+    def flush_batch(self, size: Optional[int] = None) -> None:
+        """Send the first ``size`` waiting samples (default: all) to the CSV and the output bag."""
+        if not self.b_count:
             return
-        size = self.layout.size
-        stamps = np.array(self.b_stamps, dtype="<u8")
-        values = np.frombuffer(b"".join(self.b_packed), dtype="<f8").reshape(
-            len(self.b_packed), size)
-        self.csv.add_batch(stamps, np.array(self.b_times),     # the CSV and the output bag
-                           np.array(self.b_trials, dtype=np.int64), values)
-        self.b_stamps.clear()
-        self.b_times.clear()
-        self.b_trials.clear()
-        self.b_packed.clear()
+        k = self.b_count if size is None else size
+        vectors = self.b_vectors
+        values = vectors[0] if len(vectors) == 1 else np.concatenate(vectors)
+        self.csv.add_batch(np.array(self.b_stamps[:k], dtype="<u8"), np.array(self.b_times[:k]),
+                           np.array(self.b_trials[:k], dtype=np.int64), values[:k])
+        self.b_vectors = [values[k:]] if k < len(values) else []
+        del self.b_stamps[:k], self.b_times[:k], self.b_trials[:k]
+        self.b_count -= k
 
     # -- the loop -------------------------------------------------------------------------------
 
@@ -419,11 +425,15 @@ class _Run:
                     except cdr.CdrError:
                         undecodable[topic] += 1
                         continue
+                    monitor.settle()        # the tracker offers its newest sample to the step
                     self.steps.append(stamp)
                     if len(self.steps) > 100:     # bounded: only recent steps fall in a new trial
                         del self.steps[:-100]
                     if self.open:
                         self.open[-1].tracker.observe_step(stamp)
+            # every sample computed in the block is emitted before the next block: so the
+            # figure's ring of platform samples (RING > READ_AHEAD) still holds those it needs
+            monitor.settle()
         monitor.flush()                       # nothing waiting is lost at the end of the bag
         self._losses(report, trigger_topic)
         while lost:                           # lost after the last message that was read

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -330,3 +331,58 @@ def test_the_flat_vector_and_the_named_tuples_agree_field_by_field(adult, two_ax
                     assert flat[vector.field(k, a, name)] == getattr(am, name)
     assert MarginVector(1).unflatten(list(range(MarginVector(1).size)))[2] == (
         "sh", (AxisMargin(12, 13, 14, 15, 16),), 17)
+
+
+def test_a_block_gives_each_sample_the_numbers_it_gets_alone(adult, two_axis_profile):
+    """evaluate_many: a sample's row does not depend on the block it is in, bit for bit.
+
+    Times before, inside and after both axes' schedules, and no trial (None), in one block large
+    enough for numpy (NUMPY_BLOCK), against each sample alone (plain floats).
+    """
+    from mos_monitor.model.margins import NUMPY_BLOCK
+    ev = MarginEvaluator(adult, {"sagittal": SAGITTAL, "frontal": FRONTAL}, two_axis_profile)
+    rng = np.random.default_rng(3)
+    times = [None, 0.5, 1.85, 2.0, 2.299, 2.3, 2.55, 2.75, 2.9, 3.5, None, 2.45] * 3
+    assert len(times) >= NUMPY_BLOCK
+    pos = [tuple(p) for p in rng.normal(0.0, 0.05, (len(times), 2)).tolist()]
+    vel = [tuple(v) for v in rng.normal(0.0, 0.4, (len(times), 2)).tolist()]
+    rows = ev.evaluate_many(times, pos, vel)
+    assert rows.shape == (len(times), ev.vector.size) and rows.dtype == np.float64
+    alone = [ev.evaluate_flat(t, p, v) for t, p, v in zip(times, pos, vel)]
+    assert rows.tolist() == alone
+    # and what Δ does: inside the schedule the bounds moved, outside (or with no trial) not
+    upper = ev.vector.field(MODELS.index("nsh"), 0, "bos_upper")
+    assert rows[0, upper] == rows[9, upper] == SAGITTAL.upper
+    assert rows[4, upper] != SAGITTAL.upper
+
+
+def test_a_block_with_the_wrong_number_of_axes_is_refused(adult):
+    ev = MarginEvaluator(adult, {"sagittal": SAGITTAL, "frontal": FRONTAL})
+    for n in (2, 40):                           # plain floats, numpy
+        pos = [(0.0, 0.0)] * (n - 1) + [(0.0,)]
+        with pytest.raises(ValueError, match="one position and one velocity per enabled axis"):
+            ev.evaluate_many([None] * n, pos, [(0.0, 0.0)] * n)
+        with pytest.raises(ValueError, match="one position and one velocity per enabled axis"):
+            ev.evaluate_many([None] * n, [(0.0,)] * n, [(0.0,)] * n)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.one_of(st.none(), st.floats(-1.0, 4.0)),
+                          st.floats(-0.3, 0.3), st.floats(-0.3, 0.3),
+                          st.floats(-2.0, 2.0), st.floats(-2.0, 2.0)),
+                min_size=1, max_size=70))
+def test_numpy_blocks_and_plain_floats_agree_bit_for_bit(samples):
+    """Any block, numpy or plain floats by its size: each row is the sample's own numbers."""
+    subject = Subject.from_measurements(1.75, 70.0)
+    profile = PerturbationProfile("two", {
+        "sagittal": pulses_from_pairs([(2.0, 2.3, -3.0), (2.3, 2.6, 3.0)]),
+        "frontal": AxisSchedule(
+            pulses_from_pairs([(1.8, 2.1, 2.2)]).pulses,
+            SampledWaveform.checked((2.5, 2.6, 2.6, 2.9), (0.0, 1.0, -0.5, 0.0))),
+    })
+    ev = MarginEvaluator(subject, {"sagittal": SAGITTAL, "frontal": FRONTAL}, profile)
+    times = [s[0] for s in samples]
+    pos = [(s[1], s[2]) for s in samples]
+    vel = [(s[3], s[4]) for s in samples]
+    rows = ev.evaluate_many(times, pos, vel)
+    assert rows.tolist() == [ev.evaluate_flat(t, p, v) for t, p, v in zip(times, pos, vel)]
