@@ -6,8 +6,10 @@ What is measured (and what one "sample" is):
 
 * Per-sample path, ``MarginEvaluator.evaluate_flat``: one call = one CoM sample evaluated for
   all three models (hof, nsh, sh) on both axes (sagittal and frontal). Reported in µs per call.
-  This is what the live node and the replay do for every CoM sample. Target: <= 20 µs. Beside
-  it, ``MarginEvaluator.evaluate`` (the same numbers as named tuples, for analysis code).
+  This is what the live node does for every CoM sample (``evaluate_many`` of one sample).
+  Target: <= 20 µs. Beside it, ``MarginEvaluator.evaluate`` (the same numbers as named tuples,
+  for analysis code), and ``MarginEvaluator.evaluate_many`` over blocks of 1024 samples, as the
+  replay calls it (µs per sample; no target).
 * Vectorized path, ``axis_margins``: for ~1e6 time points, ``axis_margins`` is called once per
   (model, axis) pair, i.e. 3 models x 2 axes = 6 calls over the same 1e6 points. One "sample" is
   one time point evaluated for all 3 models and both axes (6 axis-margin results), so
@@ -82,6 +84,23 @@ def bench_per_sample(n: int, repeats: int, method: str = "evaluate_flat"
     return best / n * 1e6, share
 
 
+def bench_blocks(n: int, repeats: int, block: int = 1024) -> float:
+    """Best-of-``repeats`` µs per sample of ``evaluate_many`` over blocks of ``block`` samples."""
+    subject, bounds, profile, (t_lo, t_hi) = build()
+    evaluator = MarginEvaluator(subject, bounds, profile)
+    rng = np.random.default_rng(1)
+    ts = rng.uniform(t_lo, t_hi, n).tolist()
+    xs = [tuple(x) for x in rng.uniform(-0.05, 0.15, (n, 2)).tolist()]
+    vs = [tuple(v) for v in rng.uniform(-0.5, 0.5, (n, 2)).tolist()]
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for k in range(0, n, block):
+            evaluator.evaluate_many(ts[k:k + block], xs[k:k + block], vs[k:k + block])
+        best = min(best, time.perf_counter() - start)
+    return best / n * 1e6
+
+
 def bench_vectorized(n: int, repeats: int) -> tuple[float, float]:
     """Best-of-``repeats`` wall time (s) of 3 models x 2 axes ``axis_margins`` over ``n`` points.
 
@@ -122,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{'PASS' if us <= PER_SAMPLE_TARGET_US else 'FAIL'}")
     named, _ = bench_per_sample(args.scalar_samples, args.repeats, "evaluate")
     print(f"  the same as named tuples (MarginEvaluator.evaluate): {named:.2f} us/sample")
+    blocks = bench_blocks(args.scalar_samples, args.repeats)
+    print(f"  in blocks of 1024 as the replay evaluates (MarginEvaluator.evaluate_many): "
+          f"{blocks:.2f} us/sample")
     seconds, rate = bench_vectorized(args.samples, args.repeats)
     print(f"vectorized axis_margins (3 models x 2 axes per sample, {args.samples} samples): "
           f"{seconds * 1e3:.1f} ms, {rate / 1e6:.2f} M samples/s "

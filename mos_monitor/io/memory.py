@@ -13,7 +13,6 @@ about the largest block, and nothing else changes.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import sys
 
 #: glibc's ``mallopt`` parameters (malloc.h)
@@ -36,11 +35,9 @@ def keep_freed_memory() -> bool:
     """
     if not sys.platform.startswith("linux"):
         return False
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return False
     try:
-        mallopt = ctypes.CDLL(name).mallopt
+        # the symbols already loaded (the C library's among them), without looking for a file
+        mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError):       # not glibc (e.g. musl has no mallopt)
         return False
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)

@@ -52,5 +52,10 @@ def test_elsewhere_nothing_changes(monkeypatch):
     monkeypatch.setattr(memory.sys, "platform", "darwin")
     assert memory.keep_freed_memory() is False
     monkeypatch.setattr(memory.sys, "platform", "linux")
-    monkeypatch.setattr(memory.ctypes.util, "find_library", lambda name: None)
+
+    class NoMallopt:                 # a C library without mallopt (musl)
+        def __init__(self, name):
+            pass
+
+    monkeypatch.setattr(memory.ctypes, "CDLL", NoMallopt)
     assert memory.keep_freed_memory() is False
