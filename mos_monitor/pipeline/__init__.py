@@ -1,7 +1,9 @@
 """The per-sample pipeline both drivers share (no ROS import).
 
 * :mod:`.monitor` — :class:`~.monitor.Monitor`: messages in arrival order → one
-  :class:`~.monitor.MonitorSample` per computed CoM sample (all three models);
+  :class:`~.monitor.MonitorSample` per computed CoM sample (all three models), or blocks of
+  them (:class:`~.trial.SampleBlock`, the replay);
+* :mod:`.trial` — a trial as the Monitor keeps it, and what computed samples give;
 * :mod:`.pairing` — the platform state at a CoM sample's own stamp;
 * :mod:`.stamps` — which stamps fit their stream's time line;
 * :mod:`.settings` — the parameter table (types, defaults, units, ranges) and its validation;

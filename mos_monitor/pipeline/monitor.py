@@ -44,7 +44,7 @@ class Monitor(TrialControl):
     with the time the message was received (``recv_ns``: the node's steady clock live, the
     bag's log time in replay); :meth:`poll` when time passes, :meth:`flush` when the input
     ends. Every computed CoM sample goes to ``emit`` as one :class:`MonitorSample` (all three
-    models), in CoM stamp order; a sample that cannot be computed emits nothing and its reason
+    models; or to ``emit_block`` in a :class:`SampleBlock`), in CoM stamp order; a sample that cannot be computed emits nothing and its reason
     is counted in :attr:`faults`: a bad sample publishes nothing rather than a wrong number.
 
     Time alignment: a CoM sample is computed with the platform state at its own stamp
