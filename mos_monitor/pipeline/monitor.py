@@ -44,8 +44,9 @@ class Monitor(TrialControl):
     with the time the message was received (``recv_ns``: the node's steady clock live, the
     bag's log time in replay); :meth:`poll` when time passes, :meth:`flush` when the input
     ends. Every computed CoM sample goes to ``emit`` as one :class:`MonitorSample` (all three
-    models; or to ``emit_block`` in a :class:`SampleBlock`), in CoM stamp order; a sample that cannot be computed emits nothing and its reason
-    is counted in :attr:`faults`: a bad sample publishes nothing rather than a wrong number.
+    models; or to ``emit_block`` in a :class:`SampleBlock`), in CoM stamp order; a sample that
+    cannot be computed emits nothing and its reason is counted in :attr:`faults`: a bad sample
+    publishes nothing rather than a wrong number.
 
     Time alignment: a CoM sample is computed with the platform state at its own stamp
     (:class:`~mos_monitor.pipeline.pairing.PlatformTrack`). A CoM sample whose later platform
@@ -490,7 +491,9 @@ class Monitor(TrialControl):
             run = pending[begin:end]
             values = evaluator.evaluate_many([p[1] for p in run], [p[2] for p in run],
                                              [p[3] for p in run])
-            steps = self._steps(run, values[:, self._min_index].tolist())
+            # per sample: each model's debounced step flag; the trial's lowest margins
+            steps = [p[4].take(p[0], p[1] is not None, lows, primary)
+                     for p, lows in zip(run, values[:, self._min_index].tolist())]
             self.published += len(run)
             if self.emit_block is not None:
                 self.emit_block(SampleBlock(
@@ -503,25 +506,3 @@ class Monitor(TrialControl):
                     emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, row, step, primary,
                                        trial))
             begin = end
-
-    def _steps(self, run: list[tuple], lowest: list[list[float]]) -> list[tuple[bool, ...]]:
-        """Return each pending sample's debounced step flags; keep each trial's lowest margin.
-
-        ``lowest``: per sample, each model's ξmin.
-        """
-        steps = []
-        primary = self._primary
-        for (stamp_ns, t_trial, _, _, trial, _), lows in zip(run, lowest):
-            minimum, debounce = trial.minimum, trial.debounce
-            step = []
-            for k, low in enumerate(lows):
-                step.append(debounce[k].update(low < 0.0))
-                if t_trial is not None and low < minimum[k][0]:
-                    minimum[k] = (low, stamp_ns)
-            step = tuple(step)
-            if t_trial is not None:
-                trial.samples += 1
-                if trial.first_step_ns is None and step[primary]:
-                    trial.first_step_ns = stamp_ns
-            steps.append(step)
-        return steps

@@ -53,6 +53,26 @@ class TrialState:
     #: 0 for the monitor's first trial state, then 1, 2, ... in the order they began
     number: int = 0
 
+    def take(self, stamp_ns: int, in_trial: bool, lowest: list[float],
+             primary: int) -> tuple[bool, ...]:
+        """Take one computed sample's ξmin per model; return its debounced step flags.
+
+        In a trial (``in_trial``: it has a start) the sample also counts, and may be the
+        trial's lowest margin per model and its first predicted step (``primary`` model).
+        """
+        minimum, debounce = self.minimum, self.debounce
+        step = []
+        for k, low in enumerate(lowest):
+            step.append(debounce[k].update(low < 0.0))
+            if in_trial and low < minimum[k][0]:
+                minimum[k] = (low, stamp_ns)
+        step = tuple(step)
+        if in_trial:
+            self.samples += 1
+            if self.first_step_ns is None and step[primary]:
+                self.first_step_ns = stamp_ns
+        return step
+
 
 @dataclass(slots=True)
 class MonitorSample:

@@ -54,6 +54,7 @@ def test_elsewhere_nothing_changes(monkeypatch):
     monkeypatch.setattr(memory.sys, "platform", "linux")
 
     class NoMallopt:                 # a C library without mallopt (musl)
+
         def __init__(self, name):
             pass
 
