@@ -495,14 +495,12 @@ class Monitor(TrialControl):
             steps = [p[4].take(p[0], p[1] is not None, lows, primary)
                      for p, lows in zip(run, values[:, self._min_index].tolist())]
             self.published += len(run)
+            block = SampleBlock([p[0] for p in run], [p[1] for p in run], [p[2] for p in run],
+                                [p[3] for p in run], values, steps, primary,
+                                [p[4] for p in run])
             if self.emit_block is not None:
-                self.emit_block(SampleBlock(
-                    [p[0] for p in run], [p[1] for p in run], [p[2] for p in run],
-                    [p[3] for p in run], values, steps, primary, [p[4] for p in run]))
+                self.emit_block(block)
             else:
-                emit = self.emit
-                for (stamp_ns, t_trial, rel_pos, rel_vel, trial, _), row, step in zip(
-                        run, values.tolist(), steps):
-                    emit(MonitorSample(stamp_ns, t_trial, rel_pos, rel_vel, row, step, primary,
-                                       trial))
+                for sample in block.samples():
+                    self.emit(sample)
             begin = end

@@ -118,7 +118,6 @@ class _Run:
         self.b_times: list[float] = []
         self.b_trials: list[int] = []
         self.b_vectors: list[np.ndarray] = []
-        self.b_count = 0
         # the recent samples, from which a trial's figure collector starts (it is made at the
         # trial's first sample, and its window begins before the trigger): (stamp, packed
         # vector) and (stamp, platform velocity); kept only while a figure may still be wanted
@@ -301,22 +300,20 @@ class _Run:
         self.b_times.extend([math.nan if t is None else t for t in block.t_trials])
         self.b_trials.extend(trials)
         self.b_vectors.append(vectors)
-        self.b_count += len(block)
-        while self.b_count >= BATCH:
+        while len(self.b_stamps) >= BATCH:
             self.flush_batch(BATCH)
 
     def flush_batch(self, size: Optional[int] = None) -> None:
         """Send the first ``size`` waiting samples (default: all) to the CSV and the output bag."""
-        if not self.b_count:
+        if not self.b_stamps:
             return
-        k = self.b_count if size is None else size
+        k = len(self.b_stamps) if size is None else size
         vectors = self.b_vectors
         values = vectors[0] if len(vectors) == 1 else np.concatenate(vectors)
         self.csv.add_batch(np.array(self.b_stamps[:k], dtype="<u8"), np.array(self.b_times[:k]),
                            np.array(self.b_trials[:k], dtype=np.int64), values[:k])
         self.b_vectors = [values[k:]] if k < len(values) else []
         del self.b_stamps[:k], self.b_times[:k], self.b_trials[:k]
-        self.b_count -= k
 
     # -- the loop -------------------------------------------------------------------------------
 
